@@ -1,0 +1,1 @@
+"""Slave-side control: TDE impedance, seed 002 admittance, safety layer."""

@@ -1,0 +1,239 @@
+"""The slave's safety layer: limits as data, enforced whatever the input, counted once per episode."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from telerehab.config.slave import SafetyConfig
+
+F64 = NDArray[np.float64]
+log = logging.getLogger(__name__)
+
+
+class Limit(Enum):
+    """Every limit the safety layer can apply."""
+
+    SPEED = "speed"
+    ACCELERATION = "acceleration"
+    WORKSPACE = "workspace"
+    FORCE = "force"
+    JOINT_POSITION = "joint_position"
+    JOINT_VELOCITY = "joint_velocity"
+    TORQUE = "torque"
+
+
+@dataclass(frozen=True, slots=True)
+class LimitReport:
+    """How often and how long one limit acted.
+
+    Attributes:
+        episodes: number of separate stretches in which the limit acted.
+        ticks: total control ticks during which it acted.
+    """
+
+    episodes: int
+    ticks: int
+
+
+class LimitMonitor:
+    """Counts limit activity per episode and logs each episode's start and end once.
+
+    An episode lasts from the first tick a limit acts until it has not acted for
+    ``release_ticks`` ticks in a row, so a limit that chatters tick to tick is one episode.
+
+    Args:
+        release_ticks: inactive ticks that end an episode.
+    """
+
+    def __init__(self, release_ticks: int = 100) -> None:
+        self.release_ticks = release_ticks
+        self._in_episode = dict.fromkeys(Limit, False)
+        self._quiet = dict.fromkeys(Limit, 0)
+        self._episodes = dict.fromkeys(Limit, 0)
+        self._ticks = dict.fromkeys(Limit, 0)
+        self._acting_now = dict.fromkeys(Limit, False)
+
+    def update(self, limit: Limit, active: bool, time_s: float) -> None:
+        """Record whether ``limit`` acted this tick; log when an episode starts and ends."""
+        self._acting_now[limit] = active
+        if active:
+            self._ticks[limit] += 1
+            self._quiet[limit] = 0
+            if not self._in_episode[limit]:
+                self._in_episode[limit] = True
+                self._episodes[limit] += 1
+                log.warning("safety limit %s acting at t=%.3f s", limit.value, time_s)
+        elif self._in_episode[limit]:
+            self._quiet[limit] += 1
+            if self._quiet[limit] >= self.release_ticks:
+                self._in_episode[limit] = False
+                log.info("safety limit %s released at t=%.3f s", limit.value, time_s)
+
+    def any_active(self) -> bool:
+        """Whether any limit acted at the last tick."""
+        return any(self._acting_now.values())
+
+    def report(self) -> dict[str, LimitReport]:
+        """Per-limit episode and tick counts, keyed by the limit's name."""
+        return {k.value: LimitReport(self._episodes[k], self._ticks[k]) for k in Limit}
+
+
+class SafetyLayer:
+    """Enforces the configured limits on the task reference and on the joint torques.
+
+    The reference is the desired grip position along the task axis, s_d [m], its rate ṡ_d [m/s]
+    and acceleration s̈_d [m/s²]; the axis passes through ``origin_world_m`` along ``axis_world``.
+
+    Args:
+        cfg: the limits.
+        origin_world_m: task line origin, shape (3,) [m].
+        axis_world: unit task axis (drawer opening direction), shape (3,).
+        stiffness_n_m: the impedance stiffness K_d along the axis [N/m], to bound the spring force.
+        torque_limit_nm: per-joint torque limits, shape (7,) [N·m].
+        joint_lower_rad: lower joint limits, shape (7,) [rad].
+        joint_upper_rad: upper joint limits, shape (7,) [rad].
+        joint_speed_rad_s: rated joint speeds, shape (7,) [rad/s].
+    """
+
+    def __init__(
+        self,
+        cfg: SafetyConfig,
+        origin_world_m: F64,
+        axis_world: F64,
+        stiffness_n_m: float,
+        torque_limit_nm: F64,
+        joint_lower_rad: F64,
+        joint_upper_rad: F64,
+        joint_speed_rad_s: F64,
+    ) -> None:
+        self.cfg = cfg
+        self.monitor = LimitMonitor()
+        box_lo, box_hi = _line_box_interval(
+            origin_world_m,
+            axis_world,
+            np.array(cfg.workspace_min_m, dtype=float),
+            np.array(cfg.workspace_max_m, dtype=float),
+        )
+        self.s_min_m = max(box_lo, cfg.axis_range_m[0])
+        self.s_max_m = min(box_hi, cfg.axis_range_m[1])
+        # The reference spring K_d·|s − s_d| may reach 80 % of the force limit; the remaining
+        # 20 % is headroom for damping and transients.
+        self.max_offset_m = 0.8 * cfg.max_force_n / stiffness_n_m if stiffness_n_m > 0 else np.inf
+        self.torque_limit_nm = torque_limit_nm * cfg.torque_scale
+        self.q_lo = joint_lower_rad + cfg.joint_margin_rad
+        self.q_hi = joint_upper_rad - cfg.joint_margin_rad
+        self.qd_max = joint_speed_rad_s * cfg.joint_velocity_scale
+
+    def limit_reference(
+        self, s_m: float, s_d_m: float, sd_d_m_s: float, sdd_d_m_s2: float, f_axis_n: float,
+        time_s: float,
+    ) -> tuple[float, float, float]:
+        """Clamp a task reference to the speed, workspace and force limits.
+
+        Args:
+            s_m: measured grip position along the axis [m].
+            s_d_m: requested reference position [m].
+            sd_d_m_s: requested reference speed [m/s].
+            sdd_d_m_s2: requested reference acceleration [m/s²].
+            f_axis_n: measured interaction force along the axis [N].
+            time_s: for the log.
+
+        Returns:
+            The applied (s_d [m], ṡ_d [m/s], s̈_d [m/s²]).
+        """
+        cfg = self.cfg
+        mon = self.monitor
+        speed_hit = abs(sd_d_m_s) > cfg.max_speed_m_s
+        if speed_hit:
+            sd_d_m_s = float(np.clip(sd_d_m_s, -cfg.max_speed_m_s, cfg.max_speed_m_s))
+            sdd_d_m_s2 = 0.0
+        mon.update(Limit.SPEED, speed_hit, time_s)
+        accel_hit = abs(sdd_d_m_s2) > cfg.max_accel_m_s2
+        if accel_hit:
+            sdd_d_m_s2 = float(np.clip(sdd_d_m_s2, -cfg.max_accel_m_s2, cfg.max_accel_m_s2))
+        mon.update(Limit.ACCELERATION, accel_hit, time_s)
+
+        # Braking towards the soft limits: |ṡ_d| ≤ √(2·a·d) + v_contact, d the distance left.
+        if sd_d_m_s > 0.0:
+            d_left = max(self.s_max_m - s_d_m, 0.0)
+        else:
+            d_left = max(s_d_m - self.s_min_m, 0.0)
+        v_cap = float(np.sqrt(2.0 * cfg.approach_accel_m_s2 * d_left)) + cfg.contact_speed_m_s
+        ws_hit = s_d_m < self.s_min_m or s_d_m > self.s_max_m or abs(sd_d_m_s) > v_cap
+        if abs(sd_d_m_s) > v_cap:
+            sd_d_m_s = float(np.sign(sd_d_m_s)) * v_cap
+            sdd_d_m_s2 = 0.0
+        if s_d_m < self.s_min_m or s_d_m > self.s_max_m:
+            s_d_m = min(max(s_d_m, self.s_min_m), self.s_max_m)
+            sd_d_m_s = 0.0
+            sdd_d_m_s2 = 0.0
+        mon.update(Limit.WORKSPACE, ws_hit, time_s)
+
+        offset = s_d_m - s_m
+        # Force limit: the reference may not run ahead of the grip by more than the spring
+        # allows, nor keep moving into a measured force that is already at the limit.
+        pushing = f_axis_n * sd_d_m_s < 0.0 and abs(f_axis_n) > 0.8 * cfg.max_force_n
+        force_hit = abs(offset) > self.max_offset_m or pushing
+        if force_hit:
+            if abs(offset) > self.max_offset_m:
+                s_d_m = s_m + float(np.sign(offset)) * self.max_offset_m
+            if pushing or offset * sd_d_m_s > 0.0:
+                sd_d_m_s = 0.0
+                sdd_d_m_s2 = 0.0
+        mon.update(Limit.FORCE, force_hit, time_s)
+        return s_d_m, sd_d_m_s, sdd_d_m_s2
+
+    def joint_guard_accel(self, q: F64, qd: F64, out: F64, time_s: float) -> None:
+        """Add joint-space accelerations that push back near joint limits and brake overspeed.
+
+        Args:
+            q: joint positions (7,) [rad].
+            qd: joint velocities (7,) [rad/s].
+            out: joint acceleration command (7,) [rad/s²], modified in place.
+            time_s: for the log.
+        """
+        below = q < self.q_lo
+        above = q > self.q_hi
+        pos_hit = bool(below.any() or above.any())
+        if pos_hit:
+            # A stiff, damped virtual wall at the margin (400 rad/s² per rad, ζ = 1).
+            out += np.where(below, 400.0 * (self.q_lo - q) - 40.0 * np.minimum(qd, 0.0), 0.0)
+            out += np.where(above, 400.0 * (self.q_hi - q) - 40.0 * np.maximum(qd, 0.0), 0.0)
+        self.monitor.update(Limit.JOINT_POSITION, pos_hit, time_s)
+        excess = np.abs(qd) - self.qd_max
+        vel_hit = bool((excess > 0.0).any())
+        if vel_hit:
+            out -= np.where(excess > 0.0, 100.0 * np.sign(qd) * excess, 0.0)
+        self.monitor.update(Limit.JOINT_VELOCITY, vel_hit, time_s)
+
+    def saturate_torque(self, tau: F64, time_s: float) -> bool:
+        """Clip joint torques to the limits in place; returns whether any was clipped."""
+        hit = bool((np.abs(tau) > self.torque_limit_nm).any())
+        if hit:
+            np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm, out=tau)
+        self.monitor.update(Limit.TORQUE, hit, time_s)
+        return hit
+
+
+def _line_box_interval(
+    origin: F64, axis: F64, lo: F64, hi: F64
+) -> tuple[float, float]:
+    """The interval of s for which origin + s·axis lies inside the box [lo, hi] (slab method)."""
+    s_lo, s_hi = -np.inf, np.inf
+    for i in range(3):
+        if abs(axis[i]) < 1e-12:
+            if not lo[i] <= origin[i] <= hi[i]:
+                return 0.0, 0.0
+            continue
+        a = (lo[i] - origin[i]) / axis[i]
+        b = (hi[i] - origin[i]) / axis[i]
+        s_lo = max(s_lo, min(a, b))
+        s_hi = min(s_hi, max(a, b))
+    if s_lo > s_hi:
+        return 0.0, 0.0
+    return float(s_lo), float(s_hi)

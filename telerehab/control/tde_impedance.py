@@ -1,0 +1,206 @@
+"""Cartesian impedance control with time-delay estimation (seed 003 eq. 3, references.md §2).
+
+Per tick, with e = x − x_d along the task axis a and the grip's full pose held elsewhere:
+
+    ẍ_cmd,a   = ẍ_d + M_d⁻¹ (−B_d ė − K_d e + F_e,a)        (task axis; F_e,a = 0 when not fed)
+    ẍ_cmd,⊥   = −2ζω_⊥ ẋ_⊥ − ω_⊥² e_⊥                       (other translations, stiff)
+    ω̇_cmd     = −2ζω_r ω − ω_r² log(R R_refᵀ)                 (orientation, stiff)
+    u         = q̈₀ + Jᵀ (J Jᵀ + λ²I)⁻¹ (ẍ_cmd − J̇q̇ − J q̈₀)   (q̈₀: null-space posture pull)
+    TDE on:   τ = M̄ u + Ĥ,   Ĥ = LPF(τ(t−L)) − M̄ LPF(q̈(t−L))
+    TDE off:  τ = M̂(q) u + ĥ(q, q̇) − Jᵀ F_ext              (the imperfect Pinocchio model)
+
+TDE cancels every external force, so compliance to F_e exists only where F_e is fed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from telerehab.config.slave import ControllerConfig
+from telerehab.dynamics.robot_model import RobotDynamics
+
+F64 = NDArray[np.float64]
+_DLS_DAMPING = 1e-6  # λ² of the damped pseudo-inverse [m²]
+
+
+@dataclass(frozen=True, slots=True)
+class TaskFrame:
+    """The task line and the held orientation.
+
+    Attributes:
+        origin_world_m: grip position at s = 0, shape (3,) [m].
+        axis_world: unit task axis (drawer opening direction), shape (3,).
+        rotation_ref_world: orientation to hold, shape (3, 3).
+    """
+
+    origin_world_m: F64
+    axis_world: F64
+    rotation_ref_world: F64
+
+
+@dataclass(slots=True)
+class ControlOutput:
+    """What the controller computed at one tick (arrays are reused between ticks: copy to keep).
+
+    Attributes:
+        tau_nm: joint torques before saturation, shape (7,) [N·m].
+        s_m: grip position along the task axis [m].
+        sd_m_s: grip velocity along the task axis [m/s].
+        error_m: tracking error s − s_d [m].
+        off_axis_error_m: distance of the grip from the task line [m].
+        rotation_error_rad: orientation error angle [rad].
+        acc_axis_m_s2: commanded grip acceleration along the task axis [m/s²].
+    """
+
+    tau_nm: F64
+    s_m: float = 0.0
+    sd_m_s: float = 0.0
+    error_m: float = 0.0
+    off_axis_error_m: float = 0.0
+    rotation_error_rad: float = 0.0
+    acc_axis_m_s2: float = 0.0
+
+
+class TDEImpedanceController:
+    """Task-space impedance with TDE (or model-based compensation) for the 7-DOF slave.
+
+    Args:
+        cfg: controller settings (impedance, TDE, null space, ramp).
+        dynamics: the controller's robot model.
+        task: the task line and orientation to hold.
+        q_home_rad: null-space posture, shape (7,) [rad].
+        mbar_kg_m2: TDE gain, constant diagonal M̄, shape (7,) [kg·m²].
+        dt_s: control period [s].
+    """
+
+    def __init__(
+        self,
+        cfg: ControllerConfig,
+        dynamics: RobotDynamics,
+        task: TaskFrame,
+        q_home_rad: F64,
+        mbar_kg_m2: F64,
+        dt_s: float,
+    ) -> None:
+        self.cfg = cfg
+        self.dyn = dynamics
+        self.task = task
+        self.q_home = np.array(q_home_rad, dtype=float)
+        self.mbar = np.array(mbar_kg_m2, dtype=float)
+        self.dt_s = dt_s
+        imp = cfg.tmkt_impedance if cfg.mode == "tmkt" else cfg.impedance
+        self._md, self._bd, self._kd = imp.mass_kg, imp.damping_n_s_m, imp.stiffness_n_m
+        w_p = 2 * np.pi * imp.off_axis_frequency_hz
+        w_r = 2 * np.pi * imp.rotation_frequency_hz
+        z = imp.hold_damping_ratio
+        self._kp_perp, self._kv_perp = w_p**2, 2 * z * w_p
+        self._kp_rot, self._kv_rot = w_r**2, 2 * z * w_r
+        w_n = 2 * np.pi * cfg.nullspace_frequency_hz
+        self._kp_null, self._kv_null = w_n**2, 2 * w_n
+        self._alpha = cfg.tde.filter_alpha
+        self._ramp_ticks = max(1, round(cfg.start_ramp_s / dt_s))
+        self._axis = np.array(task.axis_world, dtype=float)
+        self._origin = np.array(task.origin_world_m, dtype=float)
+        self._rot_ref_t = np.array(task.rotation_ref_world, dtype=float).T.copy()
+        self._eye6 = np.eye(6) * _DLS_DAMPING
+        self._acc = np.zeros(6)
+        self.out = ControlOutput(tau_nm=np.zeros(7))
+        self.tde_enabled = cfg.tde.enabled
+        self.reset(self.q_home, np.zeros(7))
+
+    def reset(self, q: F64, qd: F64) -> None:
+        """Start from rest at (q, q̇): τ(t−L) is the model's gravity torque, q̈(t−L) = 0."""
+        self._tau_prev = self.dyn.gravity(np.asarray(q, dtype=float)).copy()
+        self._tau_f = self._tau_prev.copy()
+        self._qdd_f = np.zeros(7)
+        self._qd_prev = np.array(qd, dtype=float)
+        self._ticks = 0
+        self.out.acc_axis_m_s2 = 0.0
+
+    def commit(self, tau_applied_nm: F64) -> None:
+        """Tell the controller the torque actually applied (after saturation) this tick."""
+        self._tau_prev[:] = tau_applied_nm
+
+    def compute(
+        self,
+        q: F64,
+        qd: F64,
+        s_d_m: float,
+        sd_d_m_s: float,
+        sdd_d_m_s2: float,
+        f_axis_n: float,
+        guard_accel: F64 | None = None,
+        force_world_n: F64 | None = None,
+        torque_world_nm: F64 | None = None,
+    ) -> ControlOutput:
+        """One control tick.
+
+        Args:
+            q: joint positions (7,) [rad].
+            qd: joint velocities (7,) [rad/s].
+            s_d_m: reference position along the task axis [m].
+            sd_d_m_s: reference velocity [m/s].
+            sdd_d_m_s2: reference acceleration [m/s²].
+            f_axis_n: external force along the task axis fed to the impedance [N] (0 = stiff).
+            guard_accel: extra joint accelerations from the safety layer (7,) [rad/s²], or None.
+            force_world_n: measured external force on the grip (3,) [N]; only the model-based
+                branch (TDE off) needs it, to cancel it with −Jᵀ F (seed 003 eq. 3's last term).
+            torque_world_nm: measured external torque (3,) [N·m], likewise.
+
+        Returns:
+            The controller's output (torques before saturation and the task-space errors).
+        """
+        kin = self.dyn.kinematics(q, qd)
+        jac = kin.J_world_grip
+        a = self._axis
+        v6 = jac @ qd
+        v_lin = v6[:3]
+        e_p = kin.position_world_m - self._origin
+        s = float(a @ e_p)
+        sd = float(a @ v_lin)
+        e_s = s - s_d_m
+        e_perp = e_p - s * a
+        v_perp = v_lin - sd * a
+        acc_s = sdd_d_m_s2 + (-self._bd * (sd - sd_d_m_s) - self._kd * e_s + f_axis_n) / self._md
+        rot_err = pin.log3(kin.rotation_world @ self._rot_ref_t)
+        acc = self._acc
+        acc[:3] = acc_s * a - self._kv_perp * v_perp - self._kp_perp * e_perp
+        acc[3:] = -self._kv_rot * v6[3:] - self._kp_rot * rot_err
+        acc -= kin.Jdot_qd_world
+        # Null-space posture pull q̈₀ and the safety layer's joint guard.
+        qdd0 = -self._kp_null * (q - self.q_home) - self._kv_null * qd
+        if guard_accel is not None:
+            qdd0 += guard_accel
+        acc -= jac @ qdd0
+        u = qdd0 + jac.T @ np.linalg.solve(jac @ jac.T + self._eye6, acc)
+        self._ticks += 1
+        if self._ticks < self._ramp_ticks:
+            u *= self._ticks / self._ramp_ticks
+        # q̈(t−L) by backward difference, low-passed together with τ(t−L).
+        qdd_meas = (qd - self._qd_prev) / self.dt_s
+        self._qd_prev[:] = qd
+        al = self._alpha
+        self._qdd_f += al * (qdd_meas - self._qdd_f)
+        self._tau_f += al * (self._tau_prev - self._tau_f)
+        out = self.out
+        if self.tde_enabled:
+            # τ = M̄u + Ĥ,  Ĥ = τ(t−L) − M̄ q̈(t−L)
+            out.tau_nm[:] = self.mbar * (u - self._qdd_f) + self._tau_f
+        else:
+            tau = self.dyn.mass_matrix(q) @ u + self.dyn.nonlinear_effects(q, qd)
+            if force_world_n is not None:
+                tau -= jac[:3].T @ force_world_n
+            if torque_world_nm is not None:
+                tau -= jac[3:].T @ torque_world_nm
+            out.tau_nm[:] = tau
+        out.s_m = s
+        out.sd_m_s = sd
+        out.error_m = e_s
+        out.off_axis_error_m = float(np.sqrt(e_perp @ e_perp))
+        out.rotation_error_rad = float(np.sqrt(rot_err @ rot_err))
+        out.acc_axis_m_s2 = acc_s
+        return out

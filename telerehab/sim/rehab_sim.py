@@ -1,0 +1,174 @@
+"""The simulated rehabilitation cell: MuJoCo SIA5F, drawer, patient spring and a therapist's hand."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from telerehab.config.slave import SlaveConfig
+from telerehab.errors import SceneError
+from telerehab.sim.scenes import ROBOT_JOINTS, scene_path
+
+F64 = NDArray[np.float64]
+
+
+def load_model(scene: str) -> mujoco.MjModel:
+    """Compile a named scene.
+
+    Raises:
+        SceneError: naming the file and MuJoCo's complaint.
+    """
+    path = scene_path(scene)
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise SceneError(f"{path}: MuJoCo could not compile it: {exc}") from None
+
+
+class RehabSim:
+    """One MuJoCo simulation of the cell, stepped once per control tick.
+
+    The robot's seven motors take joint torques; the therapist's hand (RMKT) pushes on the
+    end-effector body ``ee`` (beyond the wrist sensor); the patient's spring pulls the drawer front.
+    Signals are read through properties that return views or fresh small arrays (see each).
+    """
+
+    def __init__(self, cfg: SlaveConfig) -> None:
+        self.cfg = cfg
+        self.model = load_model(cfg.sim.scene)
+        m = self.model
+        m.opt.timestep = cfg.sim.timestep_s
+        self.data = mujoco.MjData(m)
+        try:
+            self.joint_ids = np.array([m.joint(n).id for n in ROBOT_JOINTS])
+        except KeyError as exc:
+            raise SceneError(f"scene {cfg.sim.scene!r} lacks a robot joint: {exc}") from None
+        self.qpos_adr = m.jnt_qposadr[self.joint_ids].copy()
+        self.dof_adr = m.jnt_dofadr[self.joint_ids].copy()
+        if not (np.all(np.diff(self.qpos_adr) == 1) and np.all(np.diff(self.dof_adr) == 1)):
+            raise SceneError("robot joints must be consecutive in qpos and qvel")
+        self._q_slice = slice(int(self.qpos_adr[0]), int(self.qpos_adr[0]) + 7)
+        self._v_slice = slice(int(self.dof_adr[0]), int(self.dof_adr[0]) + 7)
+        self.ee_body = m.body("ee").id
+        self.ee_mass_kg = float(m.body_subtreemass[self.ee_body])
+        self.ft_site = m.site("ft_sensor").id
+        self.grip_site = m.site("grip").id
+        self._force_adr = int(m.sensor_adr[m.sensor("wrist_force").id])
+        self._torque_adr = int(m.sensor_adr[m.sensor("wrist_torque").id])
+        self.has_drawer = cfg.sim.scene == "rehab_drawer"
+        self.patient_force_n = 0.0
+        self.hand_force_world_n = np.zeros(3)
+        if self.has_drawer:
+            j = m.joint("drawer/drawer_slide")
+            self.drawer_qpos_adr = int(j.qposadr[0])
+            self.drawer_dof_adr = int(j.dofadr[0])
+            self.drawer_body = m.body("drawer/drawer").id
+            self.drawer_travel_m = float(j.range[1] - j.range[0])
+            # Opening direction in the world: the slide axis rotated by its body's frame.
+            mujoco.mj_kinematics(m, self.data)
+            self.opening_axis_world = (
+                self.data.xmat[self.drawer_body].reshape(3, 3) @ m.jnt_axis[j.id]
+            ).copy()
+            dof = self.drawer_dof_adr
+            m.dof_frictionloss[dof] = cfg.drawer.coulomb_friction_n
+            m.dof_damping[dof] = cfg.drawer.viscous_damping_n_s_m
+            m.jnt_stiffness[j.id] = cfg.drawer.closing_spring_n_m
+            m.qpos_spring[self.drawer_qpos_adr] = 0.0
+            self.weld_id = m.equality("ee_to_handle").id
+        else:
+            self.opening_axis_world = np.array([-1.0, 0.0, 0.0])
+            self.drawer_travel_m = 0.0
+        self._gravity = m.opt.gravity.copy()
+        self.reset()
+
+    def reset(self) -> None:
+        """Reset to the ``home`` keyframe: robot at the closed drawer's handle, at rest."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        if self.has_drawer:
+            d.eq_active[self.weld_id] = 1 if self.cfg.sim.drawer_attached else 0
+        self.patient_force_n = 0.0
+        self.hand_force_world_n[:] = 0.0
+        mujoco.mj_forward(m, d)
+
+    # ----------------------------------------------------------------------------- inputs
+    def set_torque(self, tau_nm: F64) -> None:
+        """Joint torques for the next step, shape (7,), in [N·m] (already saturated)."""
+        self.data.ctrl[:7] = tau_nm
+
+    def set_hand_force(self, force_world_n: F64) -> None:
+        """The therapist's hand force on the end-effector handle, world frame, shape (3,) [N]."""
+        self.hand_force_world_n[:] = force_world_n
+
+    def step(self) -> None:
+        """Advance one timestep with the patient's spring force computed at the current state."""
+        d = self.data
+        d.xfrc_applied[self.ee_body, :3] = self.hand_force_world_n
+        if self.has_drawer:
+            p = self.cfg.patient
+            if p.enabled:
+                x = float(d.qpos[self.drawer_qpos_adr])
+                self.patient_force_n = p.stiffness_n_m * (p.rest_position_m - x) + p.active_effort_n
+            else:
+                self.patient_force_n = 0.0
+            d.xfrc_applied[self.drawer_body, :3] = self.patient_force_n * self.opening_axis_world
+        mujoco.mj_step(self.model, d)
+
+    # ----------------------------------------------------------------------------- outputs
+    @property
+    def time_s(self) -> float:
+        """Simulated time in [s]."""
+        return float(self.data.time)
+
+    @property
+    def q_rad(self) -> F64:
+        """Joint positions, shape (7,) [rad] (a view: copy before keeping)."""
+        return self.data.qpos[self._q_slice]
+
+    @property
+    def qd_rad_s(self) -> F64:
+        """Joint velocities, shape (7,) [rad/s] (a view: copy before keeping)."""
+        return self.data.qvel[self._v_slice]
+
+    @property
+    def drawer_position_m(self) -> float:
+        """Drawer opening in [m] (0 closed)."""
+        return float(self.data.qpos[self.drawer_qpos_adr]) if self.has_drawer else 0.0
+
+    @property
+    def drawer_velocity_m_s(self) -> float:
+        """Drawer opening speed in [m/s]."""
+        return float(self.data.qvel[self.drawer_dof_adr]) if self.has_drawer else 0.0
+
+    @property
+    def grip_position_world_m(self) -> F64:
+        """The true grip point in the world, shape (3,) [m] (a view)."""
+        return self.data.site_xpos[self.grip_site]
+
+    def wrist_wrench_world(self) -> tuple[F64, F64]:
+        """External force and torque on the end-effector as the wrist sensor measures them.
+
+        The reading is rotated to the world and the end-effector's own weight is removed (the
+        payload compensation a real F/T sensor is set up with); the end-effector's inertial
+        reaction stays in, as on a real sensor.
+
+        Returns:
+            (force_world_n (3,), torque_world_nm (3,)): what the environment (hand, drawer) applies
+            to the end-effector, in the world frame.
+        """
+        d = self.data
+        rot = d.site_xmat[self.ft_site].reshape(3, 3)
+        f_sensor = d.sensordata[self._force_adr : self._force_adr + 3]
+        t_sensor = d.sensordata[self._torque_adr : self._torque_adr + 3]
+        force = -(rot @ f_sensor) - self.ee_mass_kg * self._gravity
+        torque = -(rot @ t_sensor)
+        return force, torque
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far, by name (empty when there were none)."""
+        out = {}
+        for i, w in enumerate(self.data.warning):
+            if w.number:
+                out[mujoco.mjtWarning(i).name] = int(w.number)
+        return out

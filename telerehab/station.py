@@ -1,0 +1,207 @@
+"""The patient-side station: simulated cell, controller model, TDE impedance and safety, one tick."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from telerehab.config.slave import SlaveConfig
+from telerehab.control.safety import SafetyLayer
+from telerehab.control.tde_impedance import TaskFrame, TDEImpedanceController
+from telerehab.dynamics.bounds import default_mbar
+from telerehab.dynamics.robot_model import RobotDynamics, build_pinocchio_model
+from telerehab.errors import SceneError
+from telerehab.sim.rehab_sim import RehabSim
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class StationState:
+    """The slave's state after one tick, as recorded (the applied, post-limit values).
+
+    Attributes:
+        time_s: simulated time [s].
+        s_m: grip position along the task axis, from the controller's model [m].
+        sd_m_s: grip velocity along the task axis [m/s].
+        s_ref_m: applied reference position [m].
+        sd_ref_m_s: applied reference velocity [m/s].
+        force_n: measured interaction force along the task axis [N].
+        drawer_m: drawer opening [m].
+        error_m: tracking error s − s_ref [m].
+        off_axis_m: distance of the grip from the task line [m].
+        rotation_error_rad: orientation error [rad].
+        limits_active: whether any safety limit acted this tick.
+    """
+
+    time_s: float
+    s_m: float
+    sd_m_s: float
+    s_ref_m: float
+    sd_ref_m_s: float
+    force_n: float
+    drawer_m: float
+    error_m: float
+    off_axis_m: float
+    rotation_error_rad: float
+    limits_active: bool
+
+
+class SlaveStation:
+    """Everything on the patient's side that runs each control tick.
+
+    Args:
+        cfg: the validated slave configuration.
+    """
+
+    def __init__(self, cfg: SlaveConfig) -> None:
+        self.cfg = cfg
+        self.sim = RehabSim(cfg)
+        mj = self.sim.model
+        self.dynamics = RobotDynamics(build_pinocchio_model(mj, cfg.model_error))
+        self.dt_s = cfg.sim.timestep_s
+        self.q_home = self.sim.q_rad.copy()
+        kin = self.dynamics.kinematics(self.q_home, np.zeros(7))
+        self.task = TaskFrame(
+            origin_world_m=kin.position_world_m.copy(),
+            axis_world=self.sim.opening_axis_world.copy(),
+            rotation_ref_world=kin.rotation_world.copy(),
+        )
+        try:
+            speeds = np.array(mj.numeric("max_joint_speed_rad_s").data, dtype=float)
+        except KeyError:
+            raise SceneError("robot model lacks the numeric 'max_joint_speed_rad_s'") from None
+        ids = self.sim.joint_ids
+        act_range = np.abs(mj.actuator_ctrlrange[:7, 1])
+        self.safety = SafetyLayer(
+            cfg.safety,
+            self.task.origin_world_m,
+            self.task.axis_world,
+            (
+                cfg.controller.tmkt_impedance
+                if cfg.controller.mode == "tmkt"
+                else cfg.controller.impedance
+            ).stiffness_n_m,
+            act_range,
+            mj.jnt_range[ids, 0].copy(),
+            mj.jnt_range[ids, 1].copy(),
+            speeds,
+        )
+        self.mbar_kg_m2 = default_mbar(cfg)
+        self.controller = TDEImpedanceController(
+            cfg.controller, self.dynamics, self.task, self.q_home, self.mbar_kg_m2, self.dt_s
+        )
+        self.mode = cfg.controller.mode
+        # F_e is fed to the impedance in RMKT (it is the input) and in TMKT (so that the slave
+        # yields to the patient and to the drawer's end stops with the target stiffness, and the
+        # force limit can bound what it pushes with); the admittance law uses it upstream instead.
+        self._feed_force = self.mode in ("rmkt_impedance", "tmkt")
+        self._tau = np.zeros(7)
+        self._guard = np.zeros(7)
+        self._zero3 = np.zeros(3)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the home pose at rest, reference at the grip, controller restarted."""
+        self.sim.reset()
+        self.controller.reset(self.sim.q_rad, self.sim.qd_rad_s)
+        self.s_ref_m = 0.0
+        self.sd_ref_m_s = 0.0
+        self._s_m = 0.0
+        self._adm_x_m = 0.0
+        self._adm_v_m_s = 0.0
+        self.held = False
+
+    def hold(self, on: bool) -> None:
+        """Enter or leave safe hold: the reference stops where the grip is and stays there."""
+        if on and not self.held:
+            self.s_ref_m = self._s_m
+            self.sd_ref_m_s = 0.0
+        self.held = on
+
+    def tick(
+        self,
+        velocity_cmd_m_s: float = 0.0,
+        hand_force_world_n: F64 | None = None,
+        position_cmd_m: float | None = None,
+    ) -> StationState:
+        """Run one control period and step the physics.
+
+        Args:
+            velocity_cmd_m_s: TMKT input: desired grip velocity along the task axis [m/s].
+            hand_force_world_n: the simulated therapist's hand force on the handle (RMKT), (3,) [N].
+            position_cmd_m: TMKT input: desired position along the axis [m]; when None the
+                reference integrates the velocity.
+
+        Returns:
+            The applied state of this tick.
+        """
+        sim, dt = self.sim, self.dt_s
+        t = sim.time_s
+        q = sim.q_rad
+        qd = sim.qd_rad_s
+        force_world, torque_world = sim.wrist_wrench_world()
+        # The sensor also feels the end-effector's own inertia; add back m_ee times the axis
+        # acceleration commanded last tick (noise-free, unlike a differentiated measurement).
+        # The reading is that of the previous physics step, driven by last tick's command.
+        acc_prev = self.controller.out.acc_axis_m_s2
+        f_axis = float(self.task.axis_world @ force_world) + self.sim.ee_mass_kg * acc_prev
+        sd_prev = self.sd_ref_m_s
+        if self.held:
+            s_ref, sd_ref = self.s_ref_m, 0.0
+        elif self.mode == "tmkt":
+            sd_ref = velocity_cmd_m_s
+            s_ref = self.s_ref_m + sd_ref * dt if position_cmd_m is None else position_cmd_m
+        elif self.mode == "rmkt_admittance":
+            s_ref, sd_ref = self._admittance_step(f_axis)
+        else:
+            s_ref, sd_ref = self.s_ref_m, 0.0
+        sdd_ref = (sd_ref - sd_prev) / dt
+        s_ref, sd_ref, sdd_ref = self.safety.limit_reference(
+            self._s_m, s_ref, sd_ref, sdd_ref, f_axis, t
+        )
+        if self.mode == "rmkt_admittance":
+            self._adm_x_m, self._adm_v_m_s = s_ref, sd_ref
+        self.s_ref_m, self.sd_ref_m_s = s_ref, sd_ref
+        guard = self._guard
+        guard[:] = 0.0
+        self.safety.joint_guard_accel(q, qd, guard, t)
+        f_fed = f_axis if self._feed_force else 0.0
+        out = self.controller.compute(
+            q, qd, s_ref, sd_ref, sdd_ref, f_fed, guard, force_world, torque_world
+        )
+        tau = self._tau
+        tau[:] = out.tau_nm
+        self.safety.saturate_torque(tau, t)
+        self.controller.commit(tau)
+        sim.set_torque(tau)
+        sim.set_hand_force(self._zero3 if hand_force_world_n is None else hand_force_world_n)
+        sim.step()
+        self._s_m = out.s_m
+        return StationState(
+            time_s=t,
+            s_m=out.s_m,
+            sd_m_s=out.sd_m_s,
+            s_ref_m=s_ref,
+            sd_ref_m_s=sd_ref,
+            force_n=f_axis,
+            drawer_m=sim.drawer_position_m,
+            error_m=out.error_m,
+            off_axis_m=out.off_axis_error_m,
+            rotation_error_rad=out.rotation_error_rad,
+            limits_active=self.safety.monitor.any_active(),
+        )
+
+    def _admittance_step(self, f_axis_n: float) -> tuple[float, float]:
+        """Seed 002 eq. (1), f = Λẍ + Ψẋ + Γx, integrated semi-implicitly over one period."""
+        adm = self.cfg.controller.admittance
+        dt = self.dt_s
+        x, v = self._adm_x_m, self._adm_v_m_s
+        if adm.inertia_kg > 0.0:
+            acc = (f_axis_n - adm.damping_n_s_m * v - adm.stiffness_n_m * x) / adm.inertia_kg
+            v = v + acc * dt
+        else:
+            v = (f_axis_n - adm.stiffness_n_m * x) / adm.damping_n_s_m
+        return x + v * dt, v
