@@ -88,6 +88,7 @@ class SlaveStation:
             mj.jnt_range[ids, 0].copy(),
             mj.jnt_range[ids, 1].copy(),
             speeds,
+            self.dt_s,
         )
         self.mbar_kg_m2 = default_mbar(cfg)
         self.controller = TDEImpedanceController(
@@ -107,6 +108,7 @@ class SlaveStation:
         """Back to the home pose at rest, reference at the grip, controller restarted."""
         self.sim.reset()
         self.controller.reset(self.sim.q_rad, self.sim.qd_rad_s)
+        self.safety.reset()
         self.s_ref_m = 0.0
         self.sd_ref_m_s = 0.0
         self._s_m = 0.0
@@ -153,14 +155,15 @@ class SlaveStation:
             s_ref, sd_ref = self.s_ref_m, 0.0
         elif self.mode == "tmkt":
             sd_ref = velocity_cmd_m_s
-            s_ref = self.s_ref_m + sd_ref * dt if position_cmd_m is None else position_cmd_m
+            s_ref = self.s_ref_m if position_cmd_m is None else position_cmd_m
         elif self.mode == "rmkt_admittance":
             s_ref, sd_ref = self._admittance_step(f_axis)
         else:
             s_ref, sd_ref = self.s_ref_m, 0.0
         sdd_ref = (sd_ref - sd_prev) / dt
+        integrate = self.mode == "tmkt" and position_cmd_m is None and not self.held
         s_ref, sd_ref, sdd_ref = self.safety.limit_reference(
-            self._s_m, s_ref, sd_ref, sdd_ref, f_axis, t
+            self._s_m, s_ref, sd_ref, sdd_ref, f_axis, t, integrate
         )
         if self.mode == "rmkt_admittance":
             self._adm_x_m, self._adm_v_m_s = s_ref, sd_ref

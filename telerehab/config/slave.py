@@ -169,7 +169,6 @@ class ControllerConfig:
         admittance: seed 002 admittance parameters (used in ``rmkt_admittance``).
         tde: time-delay estimation.
         nullspace_frequency_hz: natural frequency of the null-space posture pull to home [Hz].
-        start_ramp_s: time over which the controller blends in from gravity holding [s].
     """
 
     mode: ControlMode = "tmkt"
@@ -182,7 +181,6 @@ class ControllerConfig:
     admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
     tde: TDEConfig = field(default_factory=TDEConfig)
     nullspace_frequency_hz: float = bounded(1.0, gt=0.0, le=20.0)
-    start_ramp_s: float = bounded(0.05, ge=0.0, le=5.0)
 
     def __post_init__(self) -> None:
         check_bounds(self)
@@ -211,12 +209,12 @@ class SafetyConfig:
     max_force_n: float = bounded(60.0, gt=0.0, le=500.0)
     max_speed_m_s: float = bounded(0.3, gt=0.0, le=2.0)
     max_accel_m_s2: float = bounded(3.0, gt=0.0, le=50.0)
-    axis_range_m: tuple[float, float] = (-0.01, 0.26)
+    axis_range_m: tuple[float, float] = (-0.002, 0.252)
     approach_accel_m_s2: float = bounded(0.5, gt=0.0, le=20.0)
     contact_speed_m_s: float = bounded(0.02, ge=0.0, le=0.5)
     workspace_min_m: tuple[float, float, float] = (0.35, -0.25, 0.25)
     workspace_max_m: tuple[float, float, float] = (0.80, 0.25, 0.80)
-    joint_velocity_scale: float = bounded(0.5, gt=0.0, le=1.0)
+    joint_velocity_scale: float = bounded(1.0, gt=0.0, le=1.0)
     joint_margin_rad: float = bounded(0.1, ge=0.0, le=0.5)
     torque_scale: float = bounded(1.0, gt=0.0, le=1.0)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from enum import Enum
+from enum import IntEnum
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,16 +15,21 @@ F64 = NDArray[np.float64]
 log = logging.getLogger(__name__)
 
 
-class Limit(Enum):
-    """Every limit the safety layer can apply."""
+class Limit(IntEnum):
+    """Every limit the safety layer can apply (an int, so it indexes the monitor's lists)."""
 
-    SPEED = "speed"
-    ACCELERATION = "acceleration"
-    WORKSPACE = "workspace"
-    FORCE = "force"
-    JOINT_POSITION = "joint_position"
-    JOINT_VELOCITY = "joint_velocity"
-    TORQUE = "torque"
+    SPEED = 0
+    ACCELERATION = 1
+    WORKSPACE = 2
+    FORCE = 3
+    JOINT_POSITION = 4
+    JOINT_VELOCITY = 5
+    TORQUE = 6
+
+    @property
+    def label(self) -> str:
+        """The limit's name as used in reports and logs."""
+        return self.name.lower()
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,11 +57,12 @@ class LimitMonitor:
 
     def __init__(self, release_ticks: int = 100) -> None:
         self.release_ticks = release_ticks
-        self._in_episode = dict.fromkeys(Limit, False)
-        self._quiet = dict.fromkeys(Limit, 0)
-        self._episodes = dict.fromkeys(Limit, 0)
-        self._ticks = dict.fromkeys(Limit, 0)
-        self._acting_now = dict.fromkeys(Limit, False)
+        n = len(Limit)
+        self._in_episode = [False] * n
+        self._quiet = [0] * n
+        self._episodes = [0] * n
+        self._ticks = [0] * n
+        self._acting_now = [False] * n
 
     def update(self, limit: Limit, active: bool, time_s: float) -> None:
         """Record whether ``limit`` acted this tick; log when an episode starts and ends."""
@@ -67,20 +73,20 @@ class LimitMonitor:
             if not self._in_episode[limit]:
                 self._in_episode[limit] = True
                 self._episodes[limit] += 1
-                log.warning("safety limit %s acting at t=%.3f s", limit.value, time_s)
+                log.warning("safety limit %s acting at t=%.3f s", limit.label, time_s)
         elif self._in_episode[limit]:
             self._quiet[limit] += 1
             if self._quiet[limit] >= self.release_ticks:
                 self._in_episode[limit] = False
-                log.info("safety limit %s released at t=%.3f s", limit.value, time_s)
+                log.info("safety limit %s released at t=%.3f s", limit.label, time_s)
 
     def any_active(self) -> bool:
         """Whether any limit acted at the last tick."""
-        return any(self._acting_now.values())
+        return any(self._acting_now)
 
     def report(self) -> dict[str, LimitReport]:
         """Per-limit episode and tick counts, keyed by the limit's name."""
-        return {k.value: LimitReport(self._episodes[k], self._ticks[k]) for k in Limit}
+        return {k.label: LimitReport(self._episodes[k], self._ticks[k]) for k in Limit}
 
 
 class SafetyLayer:
@@ -98,6 +104,7 @@ class SafetyLayer:
         joint_lower_rad: lower joint limits, shape (7,) [rad].
         joint_upper_rad: upper joint limits, shape (7,) [rad].
         joint_speed_rad_s: rated joint speeds, shape (7,) [rad/s].
+        dt_s: control period [s].
     """
 
     def __init__(
@@ -110,8 +117,11 @@ class SafetyLayer:
         joint_lower_rad: F64,
         joint_upper_rad: F64,
         joint_speed_rad_s: F64,
+        dt_s: float,
     ) -> None:
         self.cfg = cfg
+        self.dt_s = dt_s
+        self._sd_prev = 0.0
         self.monitor = LimitMonitor()
         box_lo, box_hi = _line_box_interval(
             origin_world_m,
@@ -131,17 +141,19 @@ class SafetyLayer:
 
     def limit_reference(
         self, s_m: float, s_d_m: float, sd_d_m_s: float, sdd_d_m_s2: float, f_axis_n: float,
-        time_s: float,
+        time_s: float, integrate: bool = False,
     ) -> tuple[float, float, float]:
         """Clamp a task reference to the speed, workspace and force limits.
 
         Args:
             s_m: measured grip position along the axis [m].
-            s_d_m: requested reference position [m].
+            s_d_m: requested reference position [m]; with ``integrate`` the previous applied
+                reference, advanced here by the limited speed times the period.
             sd_d_m_s: requested reference speed [m/s].
             sdd_d_m_s2: requested reference acceleration [m/s²].
             f_axis_n: measured interaction force along the axis [N].
             time_s: for the log.
+            integrate: the reference position follows from the (limited) speed.
 
         Returns:
             The applied (s_d [m], ṡ_d [m/s], s̈_d [m/s²]).
@@ -153,11 +165,17 @@ class SafetyLayer:
             sd_d_m_s = float(np.clip(sd_d_m_s, -cfg.max_speed_m_s, cfg.max_speed_m_s))
             sdd_d_m_s2 = 0.0
         mon.update(Limit.SPEED, speed_hit, time_s)
-        accel_hit = abs(sdd_d_m_s2) > cfg.max_accel_m_s2
+        # Acceleration: the reference speed may change by at most a_max·dt per tick.
+        dv_max = cfg.max_accel_m_s2 * self.dt_s
+        dv = sd_d_m_s - self._sd_prev
+        accel_hit = abs(dv) > dv_max * (1.0 + 1e-9)
         if accel_hit:
-            sdd_d_m_s2 = float(np.clip(sdd_d_m_s2, -cfg.max_accel_m_s2, cfg.max_accel_m_s2))
+            sd_d_m_s = self._sd_prev + (dv_max if dv > 0.0 else -dv_max)
+            sdd_d_m_s2 = (sd_d_m_s - self._sd_prev) / self.dt_s
         mon.update(Limit.ACCELERATION, accel_hit, time_s)
 
+        if integrate:
+            s_d_m += sd_d_m_s * self.dt_s
         # Braking towards the soft limits: |ṡ_d| ≤ √(2·a·d) + v_contact, d the distance left.
         if sd_d_m_s > 0.0:
             d_left = max(self.s_max_m - s_d_m, 0.0)
@@ -186,7 +204,12 @@ class SafetyLayer:
                 sd_d_m_s = 0.0
                 sdd_d_m_s2 = 0.0
         mon.update(Limit.FORCE, force_hit, time_s)
+        self._sd_prev = sd_d_m_s
         return s_d_m, sd_d_m_s, sdd_d_m_s2
+
+    def reset(self, sd_m_s: float = 0.0) -> None:
+        """Forget the reference history (the last applied speed becomes ``sd_m_s``)."""
+        self._sd_prev = sd_m_s
 
     def joint_guard_accel(self, q: F64, qd: F64, out: F64, time_s: float) -> None:
         """Add joint-space accelerations that push back near joint limits and brake overspeed.
@@ -197,18 +220,19 @@ class SafetyLayer:
             out: joint acceleration command (7,) [rad/s²], modified in place.
             time_s: for the log.
         """
-        below = q < self.q_lo
-        above = q > self.q_hi
-        pos_hit = bool(below.any() or above.any())
+        q_lo, q_hi = self.q_lo, self.q_hi
+        pos_hit = bool((q < q_lo).any() or (q > q_hi).any())
         if pos_hit:
             # A stiff, damped virtual wall at the margin (400 rad/s² per rad, ζ = 1).
-            out += np.where(below, 400.0 * (self.q_lo - q) - 40.0 * np.minimum(qd, 0.0), 0.0)
-            out += np.where(above, 400.0 * (self.q_hi - q) - 40.0 * np.maximum(qd, 0.0), 0.0)
+            below = q < q_lo
+            above = q > q_hi
+            out += np.where(below, 400.0 * (q_lo - q) - 40.0 * np.minimum(qd, 0.0), 0.0)
+            out += np.where(above, 400.0 * (q_hi - q) - 40.0 * np.maximum(qd, 0.0), 0.0)
         self.monitor.update(Limit.JOINT_POSITION, pos_hit, time_s)
-        excess = np.abs(qd) - self.qd_max
-        vel_hit = bool((excess > 0.0).any())
+        vel_hit = bool((np.abs(qd) > self.qd_max).any())
         if vel_hit:
-            out -= np.where(excess > 0.0, 100.0 * np.sign(qd) * excess, 0.0)
+            excess = np.maximum(np.abs(qd) - self.qd_max, 0.0)
+            out -= 100.0 * np.sign(qd) * excess
         self.monitor.update(Limit.JOINT_VELOCITY, vel_hit, time_s)
 
     def saturate_torque(self, tau: F64, time_s: float) -> bool:

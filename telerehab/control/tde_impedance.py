@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
@@ -69,7 +70,7 @@ class TDEImpedanceController:
     """Task-space impedance with TDE (or model-based compensation) for the 7-DOF slave.
 
     Args:
-        cfg: controller settings (impedance, TDE, null space, ramp).
+        cfg: controller settings (impedance, TDE, null space).
         dynamics: the controller's robot model.
         task: the task line and orientation to hold.
         q_home_rad: null-space posture, shape (7,) [rad].
@@ -102,23 +103,27 @@ class TDEImpedanceController:
         w_n = 2 * np.pi * cfg.nullspace_frequency_hz
         self._kp_null, self._kv_null = w_n**2, 2 * w_n
         self._alpha = cfg.tde.filter_alpha
-        self._ramp_ticks = max(1, round(cfg.start_ramp_s / dt_s))
         self._axis = np.array(task.axis_world, dtype=float)
         self._origin = np.array(task.origin_world_m, dtype=float)
         self._rot_ref_t = np.array(task.rotation_ref_world, dtype=float).T.copy()
         self._eye6 = np.eye(6) * _DLS_DAMPING
         self._acc = np.zeros(6)
+        self._jjt = np.zeros((6, 6))
+        self._y = np.zeros(6)
         self.out = ControlOutput(tau_nm=np.zeros(7))
         self.tde_enabled = cfg.tde.enabled
         self.reset(self.q_home, np.zeros(7))
 
     def reset(self, q: F64, qd: F64) -> None:
-        """Start from rest at (q, q̇): τ(t−L) is the model's gravity torque, q̈(t−L) = 0."""
+        """Start from rest at (q, q̇): τ(t−L) is the model's gravity torque, q̈(t−L) = 0.
+
+        With the reference starting at the current grip pose this makes the first torque the
+        gravity torque: no jump at the first tick.
+        """
         self._tau_prev = self.dyn.gravity(np.asarray(q, dtype=float)).copy()
         self._tau_f = self._tau_prev.copy()
         self._qdd_f = np.zeros(7)
         self._qd_prev = np.array(qd, dtype=float)
-        self._ticks = 0
         self.out.acc_axis_m_s2 = 0.0
 
     def commit(self, tau_applied_nm: F64) -> None:
@@ -176,10 +181,13 @@ class TDEImpedanceController:
         if guard_accel is not None:
             qdd0 += guard_accel
         acc -= jac @ qdd0
-        u = qdd0 + jac.T @ np.linalg.solve(jac @ jac.T + self._eye6, acc)
-        self._ticks += 1
-        if self._ticks < self._ramp_ticks:
-            u *= self._ticks / self._ramp_ticks
+        # (J Jᵀ + λ²I) y = acc by an in-place Cholesky (MuJoCo's C routine: no allocation).
+        jjt = self._jjt
+        np.matmul(jac, jac.T, out=jjt)
+        jjt += self._eye6
+        mujoco.mju_cholFactor(jjt, 0.0)
+        mujoco.mju_cholSolve(self._y, jjt, acc)
+        u = qdd0 + jac.T @ self._y
         # q̈(t−L) by backward difference, low-passed together with τ(t−L).
         qdd_meas = (qd - self._qd_prev) / self.dt_s
         self._qd_prev[:] = qd

@@ -1,0 +1,1 @@
+"""Experiments: scripted runs and the studies built on them."""
