@@ -1,4 +1,4 @@
-"""The patient-side station: simulated cell, controller model, TDE impedance and safety, one tick."""
+"""The patient-side station: simulated cell, controller model, TDE impedance, safety; one tick."""
 
 from __future__ import annotations
 

@@ -107,18 +107,17 @@ def _convert(value: Any, hint: Any, where: _Where, meta: Mapping[str, Any]) -> A
             raise where.fail(value, f"must be a table of {hint.__name__} fields")
         return _build(hint, value, where)
     if origin is tuple:
-        args = get_args(hint)
+        targs: tuple[Any, ...] = get_args(hint)
         if not isinstance(value, list | tuple):
-            raise where.fail(value, f"must be an array ({_tuple_desc(args)})")
-        if len(args) == 2 and args[1] is Ellipsis:
+            raise where.fail(value, f"must be an array ({_tuple_desc(targs)})")
+        if len(targs) == 2 and targs[1] is Ellipsis:
             return tuple(
-                _convert(v, args[0], where.child(f"[{i}]"), meta) for i, v in enumerate(value)
+                _convert(v, targs[0], where.child(f"[{i}]"), meta) for i, v in enumerate(value)
             )
-        if len(value) != len(args):
-            raise where.fail(value, f"must have exactly {len(args)} elements")
-        return tuple(
-            _convert(v, a, where.child(f"[{i}]"), meta) for i, (v, a) in enumerate(zip(value, args))
-        )
+        if len(value) != len(targs):
+            raise where.fail(value, f"must have exactly {len(targs)} elements")
+        pairs = enumerate(zip(value, targs, strict=True))
+        return tuple(_convert(v, a, where.child(f"[{i}]"), meta) for i, (v, a) in pairs)
     if hint is bool:
         if not isinstance(value, bool):
             raise where.fail(value, "must be true or false")
@@ -162,7 +161,8 @@ def _build(cls: type[T], data: Mapping[str, Any], where: _Where) -> T:
     try:
         return cls(**kwargs)
     except ConfigError as exc:
-        raise ConfigError(f"{where.source}: {where.path + '.' if where.path else ''}{exc}") from None
+        prefix = where.path + "." if where.path else ""
+        raise ConfigError(f"{where.source}: {prefix}{exc}") from None
 
 
 def check_bounds(obj: Any) -> None:

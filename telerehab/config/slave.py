@@ -1,4 +1,4 @@
-"""The patient-side (slave) configuration: scene, drawer, patient, model error, controller, safety."""
+"""The patient-side (slave) configuration: scene, drawer, patient, model, controller, safety."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ class SimConfig:
 
 @dataclass(frozen=True, slots=True)
 class DrawerConfig:
-    """The drawer: friction from the objects inside (seed 003) and an optional closing spring (seed 002).
+    """The drawer: friction from the objects inside (seed 003), optional closing spring (seed 002).
 
     Attributes:
         coulomb_friction_n: dry friction of the slide in [N].
@@ -220,7 +220,7 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         check_bounds(self)
-        for i, (lo, hi) in enumerate(zip(self.workspace_min_m, self.workspace_max_m)):
+        for i, (lo, hi) in enumerate(zip(self.workspace_min_m, self.workspace_max_m, strict=True)):
             if not lo < hi:
                 raise ConfigError(
                     f"workspace_min_m[{i}] = {lo} must be below workspace_max_m[{i}] = {hi}"
@@ -272,7 +272,7 @@ def _check_tde_bound(cfg: SlaveConfig, source: str) -> None:
     from telerehab.dynamics.bounds import tde_mbar_bound
 
     bound = tde_mbar_bound(cfg)
-    for i, (value, limit) in enumerate(zip(cfg.controller.tde.mbar_kg_m2, bound)):
+    for i, (value, limit) in enumerate(zip(cfg.controller.tde.mbar_kg_m2, bound, strict=True)):
         if not 0.0 < value < limit:
             raise ConfigError(
                 f"{source}: controller.tde.mbar_kg_m2[{i}] = {value}: must be > 0 and < {limit:.6g}"

@@ -1,4 +1,4 @@
-"""The slave's safety layer: limits as data, enforced whatever the input, counted once per episode."""
+"""The slave's safety layer: limits as data, enforced whatever the input, counted per episode."""
 
 from __future__ import annotations
 

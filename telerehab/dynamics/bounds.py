@@ -41,7 +41,7 @@ def tde_mbar_bound(cfg: SlaveConfig) -> tuple[float, ...]:
 
 
 def default_mbar(cfg: SlaveConfig) -> F64:
-    """The TDE gain in use: the explicit ``mbar_kg_m2`` or ``mbar_fraction`` × min M_ii, shape (7,)."""
+    """The TDE gain in use: ``mbar_kg_m2`` or ``mbar_fraction`` × min M_ii, shape (7,)."""
     tde = cfg.controller.tde
     if tde.mbar_kg_m2:
         return np.array(tde.mbar_kg_m2, dtype=float)

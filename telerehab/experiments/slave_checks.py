@@ -166,7 +166,7 @@ def run_tmkt(cfg: SlaveConfig, profile: VelocityProfile, duration_s: float) -> T
         s = st.tick(v_cmd)
         out[:, k] = (s.time_s, s.sd_m_s, s.sd_ref_m_s, v_cmd, s.error_m, s.force_n, s.drawer_m)
     episodes = {k: v.episodes for k, v in st.safety.monitor.report().items() if v.episodes}
-    return TrackingRun(*out, limit_episodes=episodes)
+    return TrackingRun(out[0], out[1], out[2], out[3], out[4], out[5], out[6], episodes)
 
 
 def rms(x: np.ndarray) -> float:

@@ -72,7 +72,8 @@ def _markdown(r: dict[str, Any]) -> str:
         "",
         "| figure | value |",
         "|---|---|",
-        f"| final drawer opening | {t['final_drawer_mm']:.1f} mm of {t['drawer_travel_mm']:.0f} mm |",
+        f"| final drawer opening | {t['final_drawer_mm']:.1f} mm "
+        f"of {t['drawer_travel_mm']:.0f} mm |",
         f"| RMS velocity error | {t['rms_velocity_error_pct']:.2f} % of peak |",
         f"| peak interaction force | {t['peak_force_n']:.1f} N |",
         "",
@@ -82,7 +83,8 @@ def _markdown(r: dict[str, Any]) -> str:
         "|---|---|---|",
         f"| steady displacement | {1e3 * k['steady_displacement_m']:.2f} mm "
         f"| {1e3 * k['expected_displacement_m']:.2f} mm |",
-        f"| rise time 10–90 % | {1e3 * k['rise_time_s']:.0f} ms | {1e3 * k['expected_rise_time_s']:.0f} ms |",
+        f"| rise time 10–90 % | {1e3 * k['rise_time_s']:.0f} ms "
+        f"| {1e3 * k['expected_rise_time_s']:.0f} ms |",
         f"| overshoot | {100 * k['overshoot']:.1f} % | {100 * k['expected_overshoot']:.1f} % |",
         f"| off-axis drift | {1e3 * k['max_off_axis_m']:.2f} mm | ≤ 2 mm |",
         f"| orientation drift | {k['max_rotation_deg']:.2f}° | ≤ 1° |",

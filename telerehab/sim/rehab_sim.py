@@ -1,4 +1,4 @@
-"""The simulated rehabilitation cell: MuJoCo SIA5F, drawer, patient spring and a therapist's hand."""
+"""The simulated rehabilitation cell: MuJoCo SIA5F, drawer, patient spring, therapist's hand."""
 
 from __future__ import annotations
 
@@ -124,12 +124,14 @@ class RehabSim:
     @property
     def q_rad(self) -> F64:
         """Joint positions, shape (7,) [rad] (a view: copy before keeping)."""
-        return self.data.qpos[self._q_slice]
+        q: F64 = self.data.qpos[self._q_slice]
+        return q
 
     @property
     def qd_rad_s(self) -> F64:
         """Joint velocities, shape (7,) [rad/s] (a view: copy before keeping)."""
-        return self.data.qvel[self._v_slice]
+        qd: F64 = self.data.qvel[self._v_slice]
+        return qd
 
     @property
     def drawer_position_m(self) -> float:
@@ -144,7 +146,8 @@ class RehabSim:
     @property
     def grip_position_world_m(self) -> F64:
         """The true grip point in the world, shape (3,) [m] (a view)."""
-        return self.data.site_xpos[self.grip_site]
+        pos: F64 = self.data.site_xpos[self.grip_site]
+        return pos
 
     def wrist_wrench_world(self) -> tuple[F64, F64]:
         """External force and torque on the end-effector as the wrist sensor measures them.

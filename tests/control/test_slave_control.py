@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from telerehab.config.slave import ControllerConfig, SafetyConfig, SimConfig, SlaveConfig
-from telerehab.control.safety import LimitMonitor, Limit, SafetyLayer
+from telerehab.control.safety import Limit, LimitMonitor, SafetyLayer
 from telerehab.experiments import slave_checks as checks
 from telerehab.station import SlaveStation
 

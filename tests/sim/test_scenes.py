@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from telerehab.config.slave import SlaveConfig
+from telerehab.config.slave import SimConfig, SlaveConfig
 from telerehab.errors import SceneError
 from telerehab.experiments.slave_checks import scene_warnings
 from telerehab.sim.rehab_sim import RehabSim, load_model
@@ -52,9 +52,7 @@ def test_hand_force_on_the_handle_appears_in_the_wrist_sensor() -> None:
     force, _ = sim.wrist_wrench_world()
     # The weld to the drawer carries part of it, but with the robot quasi-static the sensor
     # must see the hand's push plus what the drawer returns: check the hand's share is in.
-    sim_detached = RehabSim(
-        SlaveConfig(sim=SlaveConfig().sim.__class__(drawer_attached=False))
-    )
+    sim_detached = RehabSim(SlaveConfig(sim=SimConfig(drawer_attached=False)))
     sim_detached.set_hand_force(push)
     sim_detached.set_torque(sim_detached.data.qfrc_bias[:7].copy())
     sim_detached.step()
@@ -66,14 +64,15 @@ def test_hand_force_on_the_handle_appears_in_the_wrist_sensor() -> None:
 def test_drawer_parameters_come_from_the_config() -> None:
     from telerehab.config.slave import DrawerConfig
 
-    sim = RehabSim(SlaveConfig(drawer=DrawerConfig(coulomb_friction_n=7.0, closing_spring_n_m=30.0)))
+    drawer = DrawerConfig(coulomb_friction_n=7.0, closing_spring_n_m=30.0)
+    sim = RehabSim(SlaveConfig(drawer=drawer))
     assert sim.model.dof_frictionloss[sim.drawer_dof_adr] == 7.0
     assert sim.model.jnt_stiffness[sim.model.joint("drawer/drawer_slide").id] == 30.0
     assert sim.drawer_travel_m == pytest.approx(0.25)
 
 
 def test_patient_alone_cannot_open_the_drawer_fully() -> None:
-    sim = RehabSim(SlaveConfig(sim=SlaveConfig().sim.__class__(scene="rehab_drawer", drawer_attached=False)))
+    sim = RehabSim(SlaveConfig(sim=SimConfig(scene="rehab_drawer", drawer_attached=False)))
     # Freeze the robot away from the drawer: only the patient's spring acts on the drawer.
     for _ in range(3000):
         sim.set_torque(sim.data.qfrc_bias[:7].copy())

@@ -1,0 +1,1 @@
+"""Therapist-side process: the haptic master and its simulated operator."""

@@ -1,0 +1,1 @@
+"""Patient-side process: the slave station behind the link."""
