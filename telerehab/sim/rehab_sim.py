@@ -90,6 +90,10 @@ class RehabSim:
             d.eq_active[self.weld_id] = 1 if self.cfg.sim.drawer_attached else 0
         self.patient_force_n = 0.0
         self.hand_force_world_n[:] = 0.0
+        # Before the controller's first tick the arm is held at rest (as by its brakes): the
+        # motors carry gravity, so the first wrist reading is not that of a falling arm.
+        mujoco.mj_forward(m, d)
+        d.ctrl[:7] = d.qfrc_bias[self._v_slice]
         mujoco.mj_forward(m, d)
 
     # ----------------------------------------------------------------------------- inputs

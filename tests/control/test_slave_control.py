@@ -5,7 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from telerehab.config.slave import ControllerConfig, SafetyConfig, SimConfig, SlaveConfig
+from telerehab.config.slave import (
+    ControllerConfig,
+    PatientConfig,
+    SafetyConfig,
+    SimConfig,
+    SlaveConfig,
+)
 from telerehab.control.safety import Limit, LimitMonitor, SafetyLayer
 from telerehab.experiments import slave_checks as checks
 from telerehab.station import SlaveStation
@@ -53,7 +59,8 @@ def test_force_limit_bounds_the_sustained_push_for_a_lower_maximum() -> None:
 
 
 def test_first_tick_does_not_jump() -> None:
-    st = SlaveStation(SlaveConfig())
+    # No external force at start (patient off): the first torque must be the gravity torque.
+    st = SlaveStation(SlaveConfig(patient=PatientConfig(enabled=False)))
     q0 = st.sim.q_rad.copy()
     st.tick(0.0)
     tau_first = st._tau.copy()

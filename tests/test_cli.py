@@ -1,0 +1,37 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from telerehab.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_bench_slave_json_last_line_has_the_keys() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "telerehab.cli", "bench", "slave", "--json", "--duration-s", "0.5"],
+        capture_output=True, text=True, check=True, cwd=ROOT, timeout=300,
+    )
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("tick_us_median", "tick_us_p99", "realtime_factor", "tde_rms_error_m",
+                "no_tde_rms_error_m", "baseline_mj_step_us_median"):
+        assert isinstance(result[key], float) and result[key] > 0.0
+
+
+def test_demo_writes_its_report(tmp_path: Path) -> None:
+    assert main(["demo", "--out", str(tmp_path / "run")]) == 0
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert report["tmkt"]["final_drawer_mm"] == pytest.approx(250.0, abs=2.0)
+    assert (tmp_path / "run" / "report.md").read_text().startswith("# telerehab")
+
+
+def test_bad_config_exits_non_zero_with_one_line(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[safety]\nmax_force_n = -1\n")
+    assert main(["config", "check", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "safety.max_force_n = -1" in err
