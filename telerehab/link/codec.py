@@ -1,0 +1,581 @@
+"""The one wire codec of the link: messages as msgpack maps with short, unit-suffixed keys.
+
+Wire format (schema version 1): one msgpack map per message, UTF-8 string keys, exactly these:
+
+    key       type   meaning                                          allowed
+    type      str    "cmd" (master→slave) or "fb" (slave→master)      one of the two
+    v         int    schema version                                   1
+    sid       str    session id                                       1-64 of [A-Za-z0-9_-]
+    seq       int    sequence number of this stream, +1 per message   0 .. 2**63-1
+    tick      int    sender's control-loop tick                       0 .. 2**63-1
+    t_s       float  sender's sim time [s]                            finite, >= 0
+    wall_ns   int    sender's wall clock, Unix epoch [ns]             0 .. 2**63-1
+    f_n       float  (fb only) interaction force, task axis [N]       |f| <= 1000
+    x_m       float  position along the task axis [m]                 |x| <= 2
+    v_m_s     float  velocity along the task axis [m/s]               |v| <= 5
+    drawer_m  float  (fb only) drawer opening [m]                     |x| <= 2
+    e_in_j    float  port energy in (passivity), 0 when off [J]       finite, >= 0
+    e_out_j   float  port energy out (passivity), 0 when off [J]      finite, >= 0
+    flags     int    bits: cmd ENABLE=1 PASSIVITY=2 HOLD=4;           no other bit
+                     fb SAFE_HOLD=1 LIMIT_ACTIVE=2 PASSIVITY=4 RECORDING=8
+
+Floats are sent as float64; a decoder accepts integers where a float is expected but never
+booleans. No other key is allowed. Decoding checks, in this order: length and msgpack syntax
+(UNDECODABLE), ``v`` (WRONG_VERSION), ``type`` (WRONG_TYPE), the key set (BAD_FIELD), then each
+field in table order (BAD_FIELD, NOT_FINITE, OUT_OF_RANGE); the first failure is reported.
+"""
+
+import math
+import numbers
+from collections.abc import Callable
+from typing import Any, Final, Literal, NoReturn
+
+import msgpack
+
+from telerehab.link.keys import SESSION_ID_ALLOWED, is_valid_session_id
+from telerehab.link.messages import (
+    COMMAND_FLAGS_MASK,
+    ENERGY_MAX_J,
+    FEEDBACK_FLAGS_MASK,
+    FORCE_LIMIT_N,
+    INT_FIELD_MAX,
+    MAX_MESSAGE_BYTES,
+    POSITION_LIMIT_M,
+    SCHEMA_VERSION,
+    TIME_MAX_S,
+    VELOCITY_LIMIT_M_S,
+    CommandMsg,
+    FeedbackMsg,
+    LinkMsg,
+    MessageRejectedError,
+    RejectReason,
+)
+
+MsgType = Literal["cmd", "fb"]
+"""Value of the ``type`` key."""
+
+Payload = bytes | bytearray | memoryview
+"""What the decoders accept."""
+
+COMMAND_TYPE: Final = "cmd"
+FEEDBACK_TYPE: Final = "fb"
+
+_FLOAT: Final = 0
+_INT: Final = 1
+
+# (wire key, kind, low, high, allowed-in-words) for the numeric fields, in constructor order.
+_FieldSpec = tuple[str, int, float, float, str]
+_HEADER_SPECS: Final[tuple[_FieldSpec, ...]] = (
+    ("seq", _INT, 0, INT_FIELD_MAX, "int in [0, 2**63-1]"),
+    ("tick", _INT, 0, INT_FIELD_MAX, "int in [0, 2**63-1]"),
+    ("t_s", _FLOAT, 0.0, TIME_MAX_S, "finite number >= 0"),
+    ("wall_ns", _INT, 0, INT_FIELD_MAX, "int in [0, 2**63-1]"),
+)
+_ENERGY_SPECS: Final[tuple[_FieldSpec, ...]] = (
+    ("e_in_j", _FLOAT, 0.0, ENERGY_MAX_J, "finite number >= 0"),
+    ("e_out_j", _FLOAT, 0.0, ENERGY_MAX_J, "finite number >= 0"),
+)
+_POS: Final[_FieldSpec] = (
+    "x_m",
+    _FLOAT,
+    -POSITION_LIMIT_M,
+    POSITION_LIMIT_M,
+    f"number in [-{POSITION_LIMIT_M}, {POSITION_LIMIT_M}]",
+)
+_VEL: Final[_FieldSpec] = (
+    "v_m_s",
+    _FLOAT,
+    -VELOCITY_LIMIT_M_S,
+    VELOCITY_LIMIT_M_S,
+    f"number in [-{VELOCITY_LIMIT_M_S}, {VELOCITY_LIMIT_M_S}]",
+)
+_FORCE: Final[_FieldSpec] = (
+    "f_n",
+    _FLOAT,
+    -FORCE_LIMIT_N,
+    FORCE_LIMIT_N,
+    f"number in [-{FORCE_LIMIT_N}, {FORCE_LIMIT_N}]",
+)
+_DRAWER: Final[_FieldSpec] = (
+    "drawer_m",
+    _FLOAT,
+    -POSITION_LIMIT_M,
+    POSITION_LIMIT_M,
+    f"number in [-{POSITION_LIMIT_M}, {POSITION_LIMIT_M}]",
+)
+_COMMAND_SPECS: Final = (*_HEADER_SPECS, _POS, _VEL, *_ENERGY_SPECS)
+_FEEDBACK_SPECS: Final = (*_HEADER_SPECS, _FORCE, _POS, _VEL, _DRAWER, *_ENERGY_SPECS)
+
+_COMMAND_KEYS: Final = frozenset(
+    ("type", "v", "sid", "flags", *(spec[0] for spec in _COMMAND_SPECS))
+)
+_FEEDBACK_KEYS: Final = frozenset(
+    ("type", "v", "sid", "flags", *(spec[0] for spec in _FEEDBACK_SPECS))
+)
+
+_COMMAND_KEYS_N: Final = len(_COMMAND_KEYS)
+_FEEDBACK_KEYS_N: Final = len(_FEEDBACK_KEYS)
+
+
+def encode(msg: LinkMsg) -> bytes:
+    """Encode a message for the wire, validating it first.
+
+    What is sent is exactly what the decoders accept: the wire map is checked by the same code
+    that checks received messages. Numeric fields may be any real number type (numpy scalars
+    included) but not booleans; floats are sent as float64.
+
+    Args:
+        msg: the message to send.
+
+    Returns:
+        The msgpack bytes (about 170 bytes).
+
+    Raises:
+        MessageRejectedError: BAD_FIELD, NOT_FINITE or OUT_OF_RANGE if a field is of the
+            wrong type, not finite or out of range (``field`` says which), WRONG_VERSION if
+            ``schema_version`` is not SCHEMA_VERSION, WRONG_TYPE if ``msg`` is not a message.
+    """
+    wire: dict[str, object]
+    if isinstance(msg, CommandMsg):
+        wire = {
+            "type": COMMAND_TYPE,
+            "v": _to_int("v", msg.schema_version),
+            "sid": msg.session_id,
+            "seq": _to_int("seq", msg.seq),
+            "tick": _to_int("tick", msg.sender_tick),
+            "t_s": _to_float("t_s", msg.sender_time_s),
+            "wall_ns": _to_int("wall_ns", msg.sender_wall_time_ns),
+            "x_m": _to_float("x_m", msg.position_m),
+            "v_m_s": _to_float("v_m_s", msg.velocity_m_s),
+            "e_in_j": _to_float("e_in_j", msg.energy_in_j),
+            "e_out_j": _to_float("e_out_j", msg.energy_out_j),
+            "flags": _to_int("flags", msg.flags),
+        }
+        check: Callable[[dict[Any, Any]], LinkMsg] = _check_command
+    elif isinstance(msg, FeedbackMsg):
+        wire = {
+            "type": FEEDBACK_TYPE,
+            "v": _to_int("v", msg.schema_version),
+            "sid": msg.session_id,
+            "seq": _to_int("seq", msg.seq),
+            "tick": _to_int("tick", msg.sender_tick),
+            "t_s": _to_float("t_s", msg.sender_time_s),
+            "wall_ns": _to_int("wall_ns", msg.sender_wall_time_ns),
+            "f_n": _to_float("f_n", msg.force_n),
+            "x_m": _to_float("x_m", msg.position_m),
+            "v_m_s": _to_float("v_m_s", msg.velocity_m_s),
+            "drawer_m": _to_float("drawer_m", msg.drawer_position_m),
+            "e_in_j": _to_float("e_in_j", msg.energy_in_j),
+            "e_out_j": _to_float("e_out_j", msg.energy_out_j),
+            "flags": _to_int("flags", msg.flags),
+        }
+        check = _check_feedback
+    else:
+        raise MessageRejectedError(
+            RejectReason.WRONG_TYPE,
+            f"cannot encode a {type(msg).__name__}",
+            allowed="CommandMsg or FeedbackMsg",
+        )
+    if wire["v"] != SCHEMA_VERSION:
+        raise MessageRejectedError(
+            RejectReason.WRONG_VERSION,
+            f"cannot encode schema version {wire['v']}",
+            field="v",
+            value=wire["v"],
+            allowed=str(SCHEMA_VERSION),
+        )
+    check(wire)
+    packed: bytes = msgpack.packb(wire, use_bin_type=True)
+    return packed
+
+
+def decode_command(data: Payload) -> CommandMsg:
+    """Decode and validate a master→slave command.
+
+    Args:
+        data: the received bytes (``bytes``, ``bytearray`` or ``memoryview``).
+
+    Returns:
+        The command, known to obey every limit in ``messages.py``.
+
+    Raises:
+        MessageRejectedError: (a ``MessageError``) with ``reason`` UNDECODABLE, WRONG_VERSION,
+            WRONG_TYPE, BAD_FIELD, NOT_FINITE or OUT_OF_RANGE; never anything else, whatever
+            ``data`` holds.
+    """
+    return _check_command(_unpack(data, COMMAND_TYPE))
+
+
+def decode_feedback(data: Payload) -> FeedbackMsg:
+    """Decode and validate a slave→master feedback message.
+
+    Args:
+        data: the received bytes (``bytes``, ``bytearray`` or ``memoryview``).
+
+    Returns:
+        The feedback, known to obey every limit in ``messages.py``.
+
+    Raises:
+        MessageRejectedError: as :func:`decode_command`.
+    """
+    return _check_feedback(_unpack(data, FEEDBACK_TYPE))
+
+
+def decode(data: Payload) -> LinkMsg:
+    """Decode either message type, dispatching on the ``type`` key.
+
+    Args:
+        data: the received bytes.
+
+    Returns:
+        A :class:`CommandMsg` or a :class:`FeedbackMsg`.
+
+    Raises:
+        MessageRejectedError: as :func:`decode_command`; WRONG_TYPE if ``type`` is neither.
+    """
+    obj = _unpack(data, None)
+    if obj["type"] == COMMAND_TYPE:
+        return _check_command(obj)
+    return _check_feedback(obj)
+
+
+def _unpack(data: object, expected_type: MsgType | None) -> dict[Any, Any]:
+    """Unpack bytes into a map whose version and type are right; see the module docstring."""
+    if type(data) is not bytes and not isinstance(data, (bytes, bytearray, memoryview)):
+        raise MessageRejectedError(
+            RejectReason.UNDECODABLE,
+            f"payload is a {type(data).__name__}",
+            allowed="bytes",
+        )
+    size = data.nbytes if type(data) is memoryview else len(data)
+    if size > MAX_MESSAGE_BYTES:
+        raise MessageRejectedError(
+            RejectReason.UNDECODABLE,
+            f"payload is {size} bytes long",
+            allowed=f"at most {MAX_MESSAGE_BYTES} bytes",
+        )
+    try:
+        # max_ext_len=0 refuses every extension type; the other limits follow from the length.
+        obj = msgpack.unpackb(data, raw=False, use_list=False, strict_map_key=True, max_ext_len=0)
+    except (ValueError, TypeError, OverflowError, BufferError, msgpack.UnpackException) as exc:
+        # ValueError covers msgpack's FormatError, StackError, ExtraData and UnicodeDecodeError;
+        # BufferError a memoryview of multi-byte items.
+        raise MessageRejectedError(
+            RejectReason.UNDECODABLE, f"not valid msgpack: {exc}", allowed="one msgpack map"
+        ) from exc
+    if type(obj) is not dict:
+        raise MessageRejectedError(
+            RejectReason.UNDECODABLE,
+            f"top-level msgpack object is a {type(obj).__name__}",
+            allowed="one msgpack map",
+        )
+    version = obj.get("v")
+    if type(version) is not int:
+        raise MessageRejectedError(
+            RejectReason.BAD_FIELD,
+            "schema version missing or not an int",
+            field="v",
+            value=version,
+            allowed=f"int {SCHEMA_VERSION}",
+        )
+    if version != SCHEMA_VERSION:
+        raise MessageRejectedError(
+            RejectReason.WRONG_VERSION,
+            f"schema version {version}",
+            field="v",
+            value=version,
+            allowed=str(SCHEMA_VERSION),
+        )
+    msg_type = obj.get("type")
+    if type(msg_type) is not str:
+        raise MessageRejectedError(
+            RejectReason.BAD_FIELD,
+            "message type missing or not a string",
+            field="type",
+            value=msg_type,
+            allowed='"cmd" or "fb"',
+        )
+    if expected_type is None:
+        if msg_type != COMMAND_TYPE and msg_type != FEEDBACK_TYPE:
+            raise MessageRejectedError(
+                RejectReason.WRONG_TYPE,
+                f"unknown message type {msg_type!r}",
+                field="type",
+                value=msg_type,
+                allowed='"cmd" or "fb"',
+            )
+    elif msg_type != expected_type:
+        raise MessageRejectedError(
+            RejectReason.WRONG_TYPE,
+            f"expected a {expected_type!r} message",
+            field="type",
+            value=msg_type,
+            allowed=repr(expected_type),
+        )
+    return obj
+
+
+def _check_command(obj: dict[Any, Any]) -> CommandMsg:
+    """Validate an unpacked command map (version and type already checked) into a message."""
+    try:
+        session_id = obj["sid"]
+        seq = obj["seq"]
+        tick = obj["tick"]
+        t_s = obj["t_s"]
+        wall_ns = obj["wall_ns"]
+        x_m = obj["x_m"]
+        v_m_s = obj["v_m_s"]
+        e_in_j = obj["e_in_j"]
+        e_out_j = obj["e_out_j"]
+        flags = obj["flags"]
+    except KeyError:
+        _raise_key_set(obj, _COMMAND_KEYS)
+    if len(obj) != _COMMAND_KEYS_N:  # every expected key is there, so some are extra
+        _raise_key_set(obj, _COMMAND_KEYS)
+    # Fast path: one boolean expression for a message that is all right (floats sent as floats).
+    if not (
+        type(seq) is int
+        and 0 <= seq <= INT_FIELD_MAX
+        and type(tick) is int
+        and 0 <= tick <= INT_FIELD_MAX
+        and type(t_s) is float
+        and 0.0 <= t_s <= TIME_MAX_S
+        and type(wall_ns) is int
+        and 0 <= wall_ns <= INT_FIELD_MAX
+        and type(x_m) is float
+        and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+        and type(v_m_s) is float
+        and -VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+        and type(e_in_j) is float
+        and 0.0 <= e_in_j <= ENERGY_MAX_J
+        and type(e_out_j) is float
+        and 0.0 <= e_out_j <= ENERGY_MAX_J
+        and type(flags) is int
+        and 0 <= flags
+        and not flags & ~COMMAND_FLAGS_MASK
+        and is_valid_session_id(session_id)
+    ):
+        # Slow path: find the first bad field (raises) or convert ints sent for floats.
+        session_id = _check_session(session_id)
+        seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j = _check_numbers(obj, _COMMAND_SPECS)
+        flags = _check_flags(flags, COMMAND_FLAGS_MASK)
+    return CommandMsg(
+        SCHEMA_VERSION, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j, flags
+    )
+
+
+def _check_feedback(obj: dict[Any, Any]) -> FeedbackMsg:
+    """Validate an unpacked feedback map (version and type already checked) into a message."""
+    try:
+        session_id = obj["sid"]
+        seq = obj["seq"]
+        tick = obj["tick"]
+        t_s = obj["t_s"]
+        wall_ns = obj["wall_ns"]
+        f_n = obj["f_n"]
+        x_m = obj["x_m"]
+        v_m_s = obj["v_m_s"]
+        drawer_m = obj["drawer_m"]
+        e_in_j = obj["e_in_j"]
+        e_out_j = obj["e_out_j"]
+        flags = obj["flags"]
+    except KeyError:
+        _raise_key_set(obj, _FEEDBACK_KEYS)
+    if len(obj) != _FEEDBACK_KEYS_N:  # every expected key is there, so some are extra
+        _raise_key_set(obj, _FEEDBACK_KEYS)
+    # Fast path: one boolean expression for a message that is all right (floats sent as floats).
+    if not (
+        type(seq) is int
+        and 0 <= seq <= INT_FIELD_MAX
+        and type(tick) is int
+        and 0 <= tick <= INT_FIELD_MAX
+        and type(t_s) is float
+        and 0.0 <= t_s <= TIME_MAX_S
+        and type(wall_ns) is int
+        and 0 <= wall_ns <= INT_FIELD_MAX
+        and type(f_n) is float
+        and -FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
+        and type(x_m) is float
+        and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+        and type(v_m_s) is float
+        and -VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+        and type(drawer_m) is float
+        and -POSITION_LIMIT_M <= drawer_m <= POSITION_LIMIT_M
+        and type(e_in_j) is float
+        and 0.0 <= e_in_j <= ENERGY_MAX_J
+        and type(e_out_j) is float
+        and 0.0 <= e_out_j <= ENERGY_MAX_J
+        and type(flags) is int
+        and 0 <= flags
+        and not flags & ~FEEDBACK_FLAGS_MASK
+        and is_valid_session_id(session_id)
+    ):
+        # Slow path: find the first bad field (raises) or convert ints sent for floats.
+        session_id = _check_session(session_id)
+        seq, tick, t_s, wall_ns, f_n, x_m, v_m_s, drawer_m, e_in_j, e_out_j = _check_numbers(
+            obj, _FEEDBACK_SPECS
+        )
+        flags = _check_flags(flags, FEEDBACK_FLAGS_MASK)
+    return FeedbackMsg(
+        SCHEMA_VERSION,
+        session_id,
+        seq,
+        tick,
+        t_s,
+        wall_ns,
+        f_n,
+        x_m,
+        v_m_s,
+        drawer_m,
+        e_in_j,
+        e_out_j,
+        flags,
+    )
+
+
+def _check_numbers(obj: dict[Any, Any], specs: tuple[_FieldSpec, ...]) -> list[Any]:
+    """Check the numeric fields of ``obj`` against ``specs``; return their values in order."""
+    values: list[Any] = []
+    append = values.append
+    for key, kind, low, high, allowed in specs:
+        raw = obj[key]
+        value_type = type(raw)
+        if kind == _FLOAT:
+            if value_type is float:
+                value = raw
+            elif value_type is int:
+                value = float(raw)  # msgpack ints are < 2**64: always representable
+            else:
+                raise MessageRejectedError(
+                    RejectReason.BAD_FIELD,
+                    f"{key} is a {value_type.__name__}",
+                    field=key,
+                    value=raw,
+                    allowed=allowed,
+                )
+            if not low <= value <= high:  # also False for NaN
+                if math.isfinite(value):
+                    raise MessageRejectedError(
+                        RejectReason.OUT_OF_RANGE,
+                        f"{key} is out of range",
+                        field=key,
+                        value=raw,
+                        allowed=allowed,
+                    )
+                raise MessageRejectedError(
+                    RejectReason.NOT_FINITE,
+                    f"{key} is not finite",
+                    field=key,
+                    value=raw,
+                    allowed=allowed,
+                )
+        else:
+            value = raw
+            if value_type is not int:
+                raise MessageRejectedError(
+                    RejectReason.BAD_FIELD,
+                    f"{key} is a {value_type.__name__}",
+                    field=key,
+                    value=raw,
+                    allowed=allowed,
+                )
+            if not low <= value <= high:
+                raise MessageRejectedError(
+                    RejectReason.OUT_OF_RANGE,
+                    f"{key} is out of range",
+                    field=key,
+                    value=raw,
+                    allowed=allowed,
+                )
+        append(value)
+    return values
+
+
+def _check_session(value: object) -> str:
+    """Check a session id field."""
+    if not is_valid_session_id(value):
+        raise MessageRejectedError(
+            RejectReason.BAD_FIELD,
+            "malformed session id",
+            field="sid",
+            value=value,
+            allowed=SESSION_ID_ALLOWED,
+        )
+    assert isinstance(value, str)  # for the type checker; is_valid_session_id proved it
+    return value
+
+
+def _check_flags(value: object, mask: int) -> int:
+    """Check a flags field: an int with no bit outside ``mask``."""
+    if type(value) is not int:
+        raise MessageRejectedError(
+            RejectReason.BAD_FIELD,
+            f"flags is a {type(value).__name__}",
+            field="flags",
+            value=value,
+            allowed=f"int with bits in {mask:#x}",
+        )
+    if value < 0 or value & ~mask:
+        raise MessageRejectedError(
+            RejectReason.OUT_OF_RANGE,
+            "flags has unknown bits",
+            field="flags",
+            value=value,
+            allowed=f"int with bits in {mask:#x}",
+        )
+    return value
+
+
+def _raise_key_set(obj: dict[Any, Any], expected: frozenset[str]) -> NoReturn:
+    """Raise BAD_FIELD naming the missing and extra keys."""
+    present = set(obj.keys())
+    missing = sorted(expected - present)
+    extra = sorted(repr(key) for key in present - expected)
+    parts = []
+    if missing:
+        parts.append(f"missing {missing}")
+    if extra:
+        parts.append(f"extra [{', '.join(extra)}]")
+    field = missing[0] if missing else extra[0]
+    raise MessageRejectedError(
+        RejectReason.BAD_FIELD,
+        "wrong key set: " + "; ".join(parts),
+        field=field,
+        value=None,
+        allowed=f"exactly the keys {sorted(expected)}",
+    )
+
+
+def _to_float(key: str, value: object) -> float:
+    """Convert a field to a wire float, refusing booleans and non-numbers."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise MessageRejectedError(
+            RejectReason.BAD_FIELD,
+            f"{key} is a {type(value).__name__}",
+            field=key,
+            value=value,
+            allowed="a real number",
+        )
+    try:
+        return float(value)
+    except OverflowError as exc:
+        raise MessageRejectedError(
+            RejectReason.OUT_OF_RANGE,
+            f"{key} does not fit a float",
+            field=key,
+            value=value,
+            allowed="a finite float64",
+        ) from exc
+
+
+def _to_int(key: str, value: object) -> int:
+    """Convert a field to a wire int, refusing booleans and non-integers."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise MessageRejectedError(
+            RejectReason.BAD_FIELD,
+            f"{key} is a {type(value).__name__}",
+            field=key,
+            value=value,
+            allowed="an integer",
+        )
+    return int(value)

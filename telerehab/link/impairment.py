@@ -1,0 +1,264 @@
+"""Seeded delay, jitter and loss for one direction of the link, in lockstep ticks or real time."""
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Final, Literal
+
+import numpy as np
+
+from telerehab.errors import ConfigError
+from telerehab.link._checks import check_bool, check_choice, check_int, check_real
+
+JitterDistribution = Literal["uniform", "normal"]
+"""``uniform``: delay_s + U(-jitter_s, +jitter_s); ``normal``: delay_s + N(0, jitter_s²)."""
+LossModel = Literal["none", "bernoulli", "gilbert_elliott"]
+"""``bernoulli``: independent losses; ``gilbert_elliott``: two-state Markov burst losses."""
+
+JITTER_DISTRIBUTIONS: Final[tuple[JitterDistribution, ...]] = ("uniform", "normal")
+LOSS_MODELS: Final[tuple[LossModel, ...]] = ("none", "bernoulli", "gilbert_elliott")
+DELAY_MAX_S: Final = 10.0
+"""Largest configurable fixed delay and jitter [s]."""
+DEFAULT_CAPACITY: Final = 65536
+"""Default largest number of messages in flight per direction."""
+
+
+@dataclass(frozen=True, slots=True)
+class ImpairmentConfig:
+    """Delay, jitter and loss injected on one direction of the link, at the sender.
+
+    The one-way delay of a message is ``delay_s`` plus a jitter sample, clipped at 0 (so with
+    ``uniform`` jitter larger than ``delay_s`` the distribution is not symmetric any more). In
+    lockstep it is rounded to the nearest whole number of ticks, at least 1.
+
+    Attributes:
+        delay_s: fixed one-way delay, in [0, 10] [s].
+        jitter_s: half-width (uniform) or standard deviation (normal) of the jitter, in
+            [0, 10] [s].
+        jitter_distribution: ``"uniform"`` or ``"normal"``.
+        loss: ``"none"``, ``"bernoulli"`` (each message lost with ``loss_prob``) or
+            ``"gilbert_elliott"`` (a good and a bad state with their own loss probabilities).
+        loss_prob: Bernoulli loss probability, in [0, 1]; used only by ``"bernoulli"``.
+        ge_p_good_to_bad: Gilbert–Elliott probability per message of going good → bad, [0, 1].
+        ge_p_bad_to_good: probability per message of going bad → good, in [0, 1]; the mean
+            burst length in the bad state is 1 / ge_p_bad_to_good messages.
+        ge_loss_in_bad: loss probability in the bad state, in [0, 1].
+        ge_loss_in_good: loss probability in the good state, in [0, 1].
+        preserve_order: if True a message is never delivered before one sent earlier
+            (delivery time = max(own, previous delivery)), like a TCP stream; if False jitter
+            reorders messages, like UDP.
+    """
+
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+    jitter_distribution: JitterDistribution = "uniform"
+    loss: LossModel = "none"
+    loss_prob: float = 0.0
+    ge_p_good_to_bad: float = 0.0
+    ge_p_bad_to_good: float = 1.0
+    ge_loss_in_bad: float = 1.0
+    ge_loss_in_good: float = 0.0
+    preserve_order: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate every field.
+
+        Raises:
+            ConfigError: naming the field, its value and the allowed range.
+        """
+        owner = type(self).__name__
+        check_real(owner, "delay_s", self.delay_s, 0.0, DELAY_MAX_S)
+        check_real(owner, "jitter_s", self.jitter_s, 0.0, DELAY_MAX_S)
+        check_choice(owner, "jitter_distribution", self.jitter_distribution, JITTER_DISTRIBUTIONS)
+        check_choice(owner, "loss", self.loss, LOSS_MODELS)
+        for name in (
+            "loss_prob",
+            "ge_p_good_to_bad",
+            "ge_p_bad_to_good",
+            "ge_loss_in_bad",
+            "ge_loss_in_good",
+        ):
+            check_real(owner, name, getattr(self, name), 0.0, 1.0)
+        check_bool(owner, "preserve_order", self.preserve_order)
+
+    def stationary_loss_rate(self) -> float:
+        """Long-run fraction of messages lost by the configured loss model.
+
+        For Gilbert–Elliott: π_bad = p_gb / (p_gb + p_bg) and
+        loss = (1 − π_bad)·loss_good + π_bad·loss_bad (π_bad = 0 if both transitions are 0,
+        since the chain starts, and stays, good).
+
+        Returns:
+            The loss rate in [0, 1].
+        """
+        if self.loss == "none":
+            return 0.0
+        if self.loss == "bernoulli":
+            return self.loss_prob
+        p_gb = self.ge_p_good_to_bad
+        p_bg = self.ge_p_bad_to_good
+        pi_bad = p_gb / (p_gb + p_bg) if p_gb + p_bg > 0.0 else 0.0
+        return (1.0 - pi_bad) * self.ge_loss_in_good + pi_bad * self.ge_loss_in_bad
+
+
+class Impairment:
+    """Decides, for each message sent on one direction, whether it is lost and when it arrives.
+
+    Two time bases, chosen at construction:
+
+    - lockstep (``tick_period_s`` given): ``now`` is the integer tick; a message sent at tick
+      k with a delay of d ticks is due at tick k + d, with d >= 1;
+    - real time (``tick_period_s`` None): ``now`` is seconds on a monotonic clock
+      (``time.monotonic()``); a message is due ``delay`` seconds after it was pushed.
+
+    The generator is split (``rng.spawn(2)``) into a loss stream and a delay stream, so the
+    delays drawn do not depend on the loss settings; a delay is drawn for every message, lost
+    or not. The same seed and the same calls give the same losses and delivery times.
+
+    Not thread-safe.
+    """
+
+    def __init__(
+        self,
+        config: ImpairmentConfig,
+        rng: np.random.Generator,
+        *,
+        tick_period_s: float | None = None,
+        capacity: int = DEFAULT_CAPACITY,
+    ) -> None:
+        """Create an impairment.
+
+        Args:
+            config: delay, jitter and loss settings.
+            rng: random generator; consumed (spawned from) here.
+            tick_period_s: control period [s] for the lockstep time base; None for real time.
+            capacity: largest number of messages in flight; more are counted as overflowed and
+                lost.
+
+        Raises:
+            ConfigError: if ``tick_period_s`` or ``capacity`` is out of range.
+        """
+        if tick_period_s is not None:
+            check_real("Impairment", "tick_period_s", tick_period_s, 0.0, 10.0, low_open=True)
+        check_int("Impairment", "capacity", capacity, 1, 10_000_000)
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(f"Impairment rng={rng!r} is not a numpy.random.Generator")
+        self._config = config
+        self._tick_period_s = tick_period_s
+        self._capacity = capacity
+        self._loss_rng, self._delay_rng = rng.spawn(2)
+        self._bad_state = False
+        self._last_due: float = -math.inf
+        self._counter = 0
+        self._heap: list[tuple[float, int, bytes]] = []
+        self._pushed = 0
+        self._lost = 0
+        self._overflowed = 0
+
+    @property
+    def config(self) -> ImpairmentConfig:
+        """The configuration of this impairment."""
+        return self._config
+
+    @property
+    def lockstep(self) -> bool:
+        """True for the lockstep (tick) time base, False for real time."""
+        return self._tick_period_s is not None
+
+    @property
+    def in_flight(self) -> int:
+        """Messages pushed, not lost and not yet popped."""
+        return len(self._heap)
+
+    @property
+    def pushed(self) -> int:
+        """Messages pushed so far."""
+        return self._pushed
+
+    @property
+    def lost(self) -> int:
+        """Messages lost by the loss model so far (overflows not included)."""
+        return self._lost
+
+    @property
+    def overflowed(self) -> int:
+        """Messages refused because ``capacity`` messages were already in flight."""
+        return self._overflowed
+
+    def next_due(self) -> float | None:
+        """Delivery time of the next message in flight (tick or [s]); None if none."""
+        return self._heap[0][0] if self._heap else None
+
+    def push(self, payload: bytes, now: float) -> bool:
+        """Send one message into the impaired channel.
+
+        Args:
+            payload: the encoded message.
+            now: current tick (lockstep) or monotonic time [s] (real time).
+
+        Returns:
+            True if the message will be delivered, False if it was lost (or overflowed).
+        """
+        self._pushed += 1
+        delay = self._draw_delay()
+        if self._draw_lost():
+            self._lost += 1
+            return False
+        if len(self._heap) >= self._capacity:
+            self._overflowed += 1
+            return False
+        due = now + delay
+        if self._config.preserve_order and due < self._last_due:
+            due = self._last_due
+        self._last_due = due
+        heapq.heappush(self._heap, (due, self._counter, payload))
+        self._counter += 1
+        return True
+
+    def pop_due(self, now: float) -> list[bytes]:
+        """Take every message due at or before ``now``.
+
+        Args:
+            now: current tick (lockstep) or monotonic time [s] (real time).
+
+        Returns:
+            The payloads in delivery order (ties in send order); empty if none is due.
+        """
+        heap = self._heap
+        due: list[bytes] = []
+        while heap and heap[0][0] <= now:
+            due.append(heapq.heappop(heap)[2])
+        return due
+
+    def _draw_delay(self) -> float:
+        """One delay: whole ticks >= 1 in lockstep, seconds >= 0 in real time."""
+        config = self._config
+        delay_s = config.delay_s
+        if config.jitter_s > 0.0:
+            if config.jitter_distribution == "uniform":
+                delay_s += float(self._delay_rng.uniform(-config.jitter_s, config.jitter_s))
+            else:
+                delay_s += float(self._delay_rng.normal(0.0, config.jitter_s))
+        delay_s = max(delay_s, 0.0)
+        if self._tick_period_s is None:
+            return delay_s
+        return max(1, round(delay_s / self._tick_period_s))
+
+    def _draw_lost(self) -> bool:
+        """Whether the next message is lost; advances the Gilbert–Elliott chain."""
+        config = self._config
+        if config.loss == "none":
+            return False
+        if config.loss == "bernoulli":
+            return bool(self._loss_rng.random() < config.loss_prob)
+        # Gilbert–Elliott: lose with the current state's probability, then move.
+        draws = self._loss_rng.random(2)
+        if self._bad_state:
+            lost = bool(draws[0] < config.ge_loss_in_bad)
+            if draws[1] < config.ge_p_bad_to_good:
+                self._bad_state = False
+        else:
+            lost = bool(draws[0] < config.ge_loss_in_good)
+            if draws[1] < config.ge_p_good_to_bad:
+                self._bad_state = True
+        return lost

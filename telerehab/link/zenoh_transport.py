@@ -1,0 +1,335 @@
+"""The Zenoh 1.10 transport: one session, one publisher per key, subscribers drained by polling."""
+
+import json
+import logging
+import re
+import time
+from dataclasses import dataclass
+from typing import Final, Literal
+
+import zenoh
+
+from telerehab.errors import ConfigError, LinkTimeoutError, TransportError
+from telerehab.link._checks import check_bool, check_choice, check_int, check_real
+from telerehab.link.transport import (
+    DEFAULT_SUBSCRIPTION_CAPACITY,
+    WAIT_POLL_S,
+    Congestion,
+    Subscription,
+    Transport,
+    advertise_once,
+    poll_until_deadline,
+)
+
+_LOG = logging.getLogger(__name__)
+
+ZenohMode = Literal["peer", "client"]
+"""``peer``: talks directly to the peers it connects to or that connect to it; ``client``:
+talks only through the router or peer it connects to."""
+SubscriberChannel = Literal["ring", "fifo"]
+"""``ring``: a full channel drops its oldest sample (never stalls Zenoh's threads); ``fifo``: a
+full channel blocks Zenoh's receive thread until the caller drains it (nothing is lost)."""
+
+ZENOH_MODES: Final[tuple[ZenohMode, ...]] = ("peer", "client")
+SUBSCRIBER_CHANNELS: Final[tuple[SubscriberChannel, ...]] = ("ring", "fifo")
+_ENDPOINT_RE: Final = re.compile(r"[a-z][a-z0-9+-]*/\S+")
+_CONGESTION_CONTROLS: Final = {
+    "drop": zenoh.CongestionControl.DROP,
+    "block": zenoh.CongestionControl.BLOCK,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohConfig:
+    """How one process joins the Zenoh network.
+
+    The fields below always override the same keys of ``config_file``; the file supplies
+    everything else (TLS, user/password, access control, ...). ``listen/endpoints`` is always
+    written, even empty, because an unset list makes a peer listen on all interfaces.
+
+    Attributes:
+        mode: ``"peer"`` or ``"client"``.
+        listen_endpoints: endpoints to listen on, e.g. ``("tcp/127.0.0.1:7447",)``; a client
+            listens on none.
+        connect_endpoints: endpoints to connect to, e.g. ``("tcp/10.0.0.2:7447",)``; a client
+            needs at least one unless ``multicast_scouting`` is on.
+        multicast_scouting: discover peers by UDP multicast (off: only the endpoints above).
+        config_file: a Zenoh JSON5 config file to start from, or None.
+        subscriber_channel: ``"ring"`` or ``"fifo"`` (see :data:`SubscriberChannel`).
+        subscription_capacity: samples each subscriber's channel holds.
+        express: publish without batching (lower latency at high rate, more packets).
+    """
+
+    mode: ZenohMode
+    listen_endpoints: tuple[str, ...]
+    connect_endpoints: tuple[str, ...]
+    multicast_scouting: bool = False
+    config_file: str | None = None
+    subscriber_channel: SubscriberChannel = "ring"
+    subscription_capacity: int = DEFAULT_SUBSCRIPTION_CAPACITY
+    express: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate every field.
+
+        Raises:
+            ConfigError: naming the field, its value and what is allowed.
+        """
+        owner = type(self).__name__
+        check_choice(owner, "mode", self.mode, ZENOH_MODES)
+        for name in ("listen_endpoints", "connect_endpoints"):
+            endpoints = getattr(self, name)
+            if type(endpoints) is not tuple:
+                raise ConfigError(
+                    f"{owner}.{name}={endpoints!r} is invalid; allowed: a tuple of str"
+                )
+            for endpoint in endpoints:
+                if type(endpoint) is not str or not _ENDPOINT_RE.fullmatch(endpoint):
+                    raise ConfigError(
+                        f"{owner}.{name} holds {endpoint!r}; allowed: "
+                        f"'<protocol>/<address>', e.g. 'tcp/127.0.0.1:7447'"
+                    )
+        check_bool(owner, "multicast_scouting", self.multicast_scouting)
+        if self.config_file is not None and (
+            type(self.config_file) is not str or not self.config_file
+        ):
+            raise ConfigError(
+                f"{owner}.config_file={self.config_file!r} is invalid; allowed: a path or None"
+            )
+        check_choice(owner, "subscriber_channel", self.subscriber_channel, SUBSCRIBER_CHANNELS)
+        check_int(owner, "subscription_capacity", self.subscription_capacity, 1, 10**7)
+        check_bool(owner, "express", self.express)
+        if self.mode == "client":
+            if self.listen_endpoints:
+                raise ConfigError(
+                    f"{owner}.listen_endpoints={self.listen_endpoints!r} with mode='client'; "
+                    "allowed: () (a client does not listen)"
+                )
+            if not self.connect_endpoints and not self.multicast_scouting:
+                raise ConfigError(
+                    f"{owner}.connect_endpoints=() with mode='client' and no multicast "
+                    "scouting; allowed: at least one endpoint to connect to"
+                )
+
+
+def build_zenoh_config(config: ZenohConfig) -> zenoh.Config:
+    """Turn a :class:`ZenohConfig` into a ``zenoh.Config``.
+
+    Args:
+        config: the validated configuration.
+
+    Returns:
+        The Zenoh configuration, with ``mode``, ``listen/endpoints``, ``connect/endpoints``
+        and ``scouting/multicast/enabled`` set explicitly.
+
+    Raises:
+        ConfigError: if the config file cannot be read or Zenoh refuses a value.
+    """
+    if config.config_file is None:
+        zenoh_config = zenoh.Config()
+    else:
+        try:
+            zenoh_config = zenoh.Config.from_file(config.config_file)
+        except zenoh.ZError as exc:
+            raise ConfigError(
+                f"ZenohConfig.config_file={config.config_file!r} cannot be loaded: {exc}"
+            ) from exc
+    settings = (
+        ("mode", config.mode),
+        ("listen/endpoints", list(config.listen_endpoints)),
+        ("connect/endpoints", list(config.connect_endpoints)),
+        ("scouting/multicast/enabled", config.multicast_scouting),
+    )
+    for key, value in settings:
+        try:
+            zenoh_config.insert_json5(key, json.dumps(value))
+        except zenoh.ZError as exc:
+            raise ConfigError(f"Zenoh refuses {key}={value!r}: {exc}") from exc
+    return zenoh_config
+
+
+def _is_matched(publisher: zenoh.Publisher) -> bool:
+    """Whether a subscriber matches ``publisher``.
+
+    zenoh 1.10's stub types ``Publisher.matching_status`` as ``bool`` but it returns a
+    ``MatchingStatus`` (always truthy) whose ``matching`` attribute is the answer.
+    """
+    status: object = publisher.matching_status
+    return bool(getattr(status, "matching", status))
+
+
+class ZenohSubscription(Subscription):
+    """A Zenoh subscriber with a ring or FIFO channel, drained by the caller's loop.
+
+    No callback runs user code on Zenoh's threads: samples wait in the channel until
+    :meth:`drain` takes them.
+    """
+
+    def __init__(
+        self, subscriber: "zenoh.Subscriber[zenoh.Handler[zenoh.Sample]]", key: str, capacity: int
+    ) -> None:
+        """Wrap a declared subscriber; use :meth:`ZenohTransport.subscribe` instead.
+
+        Args:
+            subscriber: the declared Zenoh subscriber with a channel handler.
+            key: its key expression.
+            capacity: its channel's capacity (bounds one :meth:`drain`).
+        """
+        self._subscriber = subscriber
+        self._key = key
+        self._capacity = capacity
+        self._closed = False
+
+    def drain(self) -> list[bytes]:
+        """See :meth:`Subscription.drain`; takes at most ``capacity`` samples per call."""
+        payloads: list[bytes] = []
+        if self._closed:
+            return payloads
+        try_recv = self._subscriber.try_recv
+        for _ in range(self._capacity):
+            sample = try_recv()
+            if sample is None:
+                break
+            payloads.append(sample.payload.to_bytes())
+        return payloads
+
+    def wait(self, timeout_s: float) -> list[bytes]:
+        """See :meth:`Subscription.wait`; polls every ``WAIT_POLL_S``."""
+        return poll_until_deadline(self, timeout_s, self._key)
+
+    def close(self) -> None:
+        """See :meth:`Subscription.close`."""
+        if not self._closed:
+            self._closed = True
+            self._subscriber.undeclare()  # type: ignore[no-untyped-call]  # untyped in stub
+
+
+class ZenohTransport(Transport):
+    """A :class:`Transport` over one Zenoh session.
+
+    Open sessions after starting child processes, or start them with ``spawn``: a session
+    inherited through ``fork()`` is dead. Always close (or use ``with``): an unclosed session
+    can hang interpreter exit.
+    """
+
+    def __init__(self, config: ZenohConfig) -> None:
+        """Open the Zenoh session.
+
+        Args:
+            config: how to join the network.
+
+        Raises:
+            ConfigError: if Zenoh refuses the configuration.
+            TransportError: if the session cannot be opened (endpoint busy, no router, ...).
+        """
+        self._config = config
+        zenoh_config = build_zenoh_config(config)
+        try:
+            self._session = zenoh.open(zenoh_config)
+        except zenoh.ZError as exc:
+            raise TransportError(
+                f"cannot open a Zenoh session (mode={config.mode!r}, "
+                f"listen={config.listen_endpoints!r}, connect={config.connect_endpoints!r}): "
+                f"{exc}"
+            ) from exc
+        self._advertised: dict[str, Congestion] = {}
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._subscriptions: list[ZenohSubscription] = []
+        self._closed = False
+        _LOG.info(
+            "zenoh session open: mode=%s listen=%s connect=%s",
+            config.mode,
+            config.listen_endpoints,
+            config.connect_endpoints,
+        )
+
+    @property
+    def config(self) -> ZenohConfig:
+        """The configuration this transport was opened with."""
+        return self._config
+
+    def advertise(self, key: str, congestion: Congestion = "drop") -> None:
+        """See :meth:`Transport.advertise`; declares the Zenoh publisher."""
+        self._check_open()
+        if advertise_once(self._advertised, key, congestion):
+            try:
+                self._publishers[key] = self._session.declare_publisher(
+                    key,
+                    congestion_control=_CONGESTION_CONTROLS[congestion],
+                    express=self._config.express,
+                )
+            except zenoh.ZError as exc:
+                del self._advertised[key]
+                raise TransportError(f"cannot declare a publisher on {key!r}: {exc}") from exc
+
+    def publish(self, key: str, payload: bytes) -> None:
+        """See :meth:`Transport.publish`."""
+        publisher = self._publishers.get(key)
+        if publisher is None:
+            self.advertise(key)
+            publisher = self._publishers[key]
+        try:
+            publisher.put(payload)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot publish on {key!r}: {exc}") from exc
+
+    def subscribe(self, key: str) -> ZenohSubscription:
+        """See :meth:`Transport.subscribe`."""
+        self._check_open()
+        capacity = self._config.subscription_capacity
+        handler: (
+            zenoh.handlers.RingChannel[zenoh.Sample] | zenoh.handlers.FifoChannel[zenoh.Sample]
+        ) = (
+            zenoh.handlers.RingChannel(capacity)
+            if self._config.subscriber_channel == "ring"
+            else zenoh.handlers.FifoChannel(capacity)
+        )
+        try:
+            subscriber = self._session.declare_subscriber(key, handler)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot declare a subscriber on {key!r}: {exc}") from exc
+        subscription = ZenohSubscription(subscriber, key, capacity)
+        self._subscriptions.append(subscription)
+        return subscription
+
+    def wait_matched(self, key: str, timeout_s: float) -> None:
+        """Block until some subscriber matches the publisher of ``key`` (a start-up handshake).
+
+        Args:
+            key: an advertised key (advertised with ``"drop"`` if not yet).
+            timeout_s: longest time to wait [s].
+
+        Raises:
+            LinkTimeoutError: if no subscriber matched within ``timeout_s``.
+            TransportError: if the transport is closed.
+        """
+        check_real("ZenohTransport.wait_matched", "timeout_s", timeout_s, 0.0, 1e9)
+        if key not in self._publishers:
+            self.advertise(key)
+        publisher = self._publishers[key]
+        deadline_s = time.monotonic() + timeout_s
+        while not _is_matched(publisher):
+            remaining_s = deadline_s - time.monotonic()
+            if remaining_s <= 0.0:
+                raise LinkTimeoutError(
+                    f"no subscriber matched {key!r} within timeout_s={timeout_s}"
+                )
+            time.sleep(min(WAIT_POLL_S * 10, remaining_s))
+
+    def close(self) -> None:
+        """See :meth:`Transport.close`: undeclares everything, then closes the session."""
+        if self._closed:
+            return
+        self._closed = True
+        for subscription in self._subscriptions:
+            subscription.close()
+        for publisher in self._publishers.values():
+            publisher.undeclare()  # type: ignore[no-untyped-call]  # untyped in stub
+        self._subscriptions.clear()
+        self._publishers.clear()
+        self._session.close()  # type: ignore[no-untyped-call]  # untyped in stub
+        _LOG.info("zenoh session closed")
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise TransportError("ZenohTransport is closed")
