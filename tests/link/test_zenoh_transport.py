@@ -164,7 +164,7 @@ def test_endpoint_over_zenoh_adds_the_configured_delay(
         master.tick(time.monotonic())
         for payload in slave.receive():
             receiver.receive(payload, wall_time_ns=time.time_ns())
-        time.sleep(0.0005)
+        time.sleep(0.0005)  # poll interval of a deadline-bounded wait, not a sleep-to-pass
     stats = receiver.stats()
     assert stats.accepted == n_messages and stats.dropped == 0
     # The injected delay is a lower bound; loopback plus polling adds little on top.
