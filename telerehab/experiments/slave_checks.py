@@ -21,7 +21,7 @@ from telerehab.config.slave import (
     SimConfig,
     SlaveConfig,
 )
-from telerehab.sim.rehab_sim import load_model
+from telerehab.sim.rehab_sim import load_model, mujoco_warnings
 from telerehab.station import SlaveStation
 
 VelocityProfile = Callable[[float], float]
@@ -39,7 +39,7 @@ def scene_warnings(scene: str, duration_s: float = 1.0) -> dict[str, int]:
         mujoco.mj_resetDataKeyframe(m, d, 0)
     for _ in range(int(round(duration_s / m.opt.timestep))):
         mujoco.mj_step(m, d)
-    return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number}
+    return mujoco_warnings(d)
 
 
 def second_order_step(mass_kg: float, damping_n_s_m: float, stiffness_n_m: float,

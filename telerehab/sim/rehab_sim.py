@@ -26,6 +26,12 @@ def load_model(scene: str) -> mujoco.MjModel:
         raise SceneError(f"{path}: MuJoCo could not compile it: {exc}") from None
 
 
+def mujoco_warnings(data: mujoco.MjData) -> dict[str, int]:
+    """MuJoCo warnings raised so far in ``data``, by name (empty when there were none)."""
+    warnings = enumerate(data.warning)
+    return {mujoco.mjtWarning(i).name: int(w.number) for i, w in warnings if w.number}
+
+
 class RehabSim:
     """One MuJoCo simulation of the cell, stepped once per control tick.
 
@@ -174,8 +180,4 @@ class RehabSim:
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when there were none)."""
-        out = {}
-        for i, w in enumerate(self.data.warning):
-            if w.number:
-                out[mujoco.mjtWarning(i).name] = int(w.number)
-        return out
+        return mujoco_warnings(self.data)
