@@ -10,6 +10,7 @@ Wire format (schema version 1): one msgpack map per message, UTF-8 string keys, 
     tick      int    sender's control-loop tick                       0 .. 2**63-1
     t_s       float  sender's sim time [s]                            finite, >= 0
     wall_ns   int    sender's wall clock, Unix epoch [ns]             0 .. 2**63-1
+    ep        int    sender's stream epoch: random per sender start   0 .. 2**63-1
     f_n       float  (fb only) interaction force, task axis [N]       |f| <= 1000
     x_m       float  position along the task axis [m]                 |x| <= 2
     v_m_s     float  velocity along the task axis [m/s]               |v| <= 5
@@ -70,6 +71,7 @@ _HEADER_SPECS: Final[tuple[_FieldSpec, ...]] = (
     ("tick", _INT, 0, INT_FIELD_MAX, "int in [0, 2**63-1]"),
     ("t_s", _FLOAT, 0.0, TIME_MAX_S, "finite number >= 0"),
     ("wall_ns", _INT, 0, INT_FIELD_MAX, "int in [0, 2**63-1]"),
+    ("ep", _INT, 0, INT_FIELD_MAX, "int in [0, 2**63-1]"),
 )
 _ENERGY_SPECS: Final[tuple[_FieldSpec, ...]] = (
     ("e_in_j", _FLOAT, 0.0, ENERGY_MAX_J, "finite number >= 0"),
@@ -145,6 +147,7 @@ def encode(msg: LinkMsg) -> bytes:
             "tick": _to_int("tick", msg.sender_tick),
             "t_s": _to_float("t_s", msg.sender_time_s),
             "wall_ns": _to_int("wall_ns", msg.sender_wall_time_ns),
+            "ep": _to_int("ep", msg.epoch),
             "x_m": _to_float("x_m", msg.position_m),
             "v_m_s": _to_float("v_m_s", msg.velocity_m_s),
             "e_in_j": _to_float("e_in_j", msg.energy_in_j),
@@ -161,6 +164,7 @@ def encode(msg: LinkMsg) -> bytes:
             "tick": _to_int("tick", msg.sender_tick),
             "t_s": _to_float("t_s", msg.sender_time_s),
             "wall_ns": _to_int("wall_ns", msg.sender_wall_time_ns),
+            "ep": _to_int("ep", msg.epoch),
             "f_n": _to_float("f_n", msg.force_n),
             "x_m": _to_float("x_m", msg.position_m),
             "v_m_s": _to_float("v_m_s", msg.velocity_m_s),
@@ -323,6 +327,7 @@ def _check_command(obj: dict[Any, Any]) -> CommandMsg:
         tick = obj["tick"]
         t_s = obj["t_s"]
         wall_ns = obj["wall_ns"]
+        ep = obj["ep"]
         x_m = obj["x_m"]
         v_m_s = obj["v_m_s"]
         e_in_j = obj["e_in_j"]
@@ -342,6 +347,8 @@ def _check_command(obj: dict[Any, Any]) -> CommandMsg:
         and 0.0 <= t_s <= TIME_MAX_S
         and type(wall_ns) is int
         and 0 <= wall_ns <= INT_FIELD_MAX
+        and type(ep) is int
+        and 0 <= ep <= INT_FIELD_MAX
         and type(x_m) is float
         and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
         and type(v_m_s) is float
@@ -357,10 +364,12 @@ def _check_command(obj: dict[Any, Any]) -> CommandMsg:
     ):
         # Slow path: find the first bad field (raises) or convert ints sent for floats.
         session_id = _check_session(session_id)
-        seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j = _check_numbers(obj, _COMMAND_SPECS)
+        (seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j) = _check_numbers(
+            obj, _COMMAND_SPECS
+        )
         flags = _check_flags(flags, COMMAND_FLAGS_MASK)
     return CommandMsg(
-        SCHEMA_VERSION, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j, flags
+        SCHEMA_VERSION, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j, flags, ep
     )
 
 
@@ -372,6 +381,7 @@ def _check_feedback(obj: dict[Any, Any]) -> FeedbackMsg:
         tick = obj["tick"]
         t_s = obj["t_s"]
         wall_ns = obj["wall_ns"]
+        ep = obj["ep"]
         f_n = obj["f_n"]
         x_m = obj["x_m"]
         v_m_s = obj["v_m_s"]
@@ -393,6 +403,8 @@ def _check_feedback(obj: dict[Any, Any]) -> FeedbackMsg:
         and 0.0 <= t_s <= TIME_MAX_S
         and type(wall_ns) is int
         and 0 <= wall_ns <= INT_FIELD_MAX
+        and type(ep) is int
+        and 0 <= ep <= INT_FIELD_MAX
         and type(f_n) is float
         and -FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
         and type(x_m) is float
@@ -412,7 +424,7 @@ def _check_feedback(obj: dict[Any, Any]) -> FeedbackMsg:
     ):
         # Slow path: find the first bad field (raises) or convert ints sent for floats.
         session_id = _check_session(session_id)
-        seq, tick, t_s, wall_ns, f_n, x_m, v_m_s, drawer_m, e_in_j, e_out_j = _check_numbers(
+        seq, tick, t_s, wall_ns, ep, f_n, x_m, v_m_s, drawer_m, e_in_j, e_out_j = _check_numbers(
             obj, _FEEDBACK_SPECS
         )
         flags = _check_flags(flags, FEEDBACK_FLAGS_MASK)
@@ -430,6 +442,7 @@ def _check_feedback(obj: dict[Any, Any]) -> FeedbackMsg:
         e_in_j,
         e_out_j,
         flags,
+        ep,
     )
 
 

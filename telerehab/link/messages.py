@@ -76,7 +76,11 @@ class RejectReason(enum.Enum):
     WRONG_SESSION = "wrong_session"
     """A well-formed message of another session (checked by the receiver)."""
     STALE_OR_REPLAYED = "stale_or_replayed"
-    """seq <= the last accepted seq: a duplicate, a replay or an out-of-order arrival."""
+    """seq <= the last accepted seq (a duplicate, a replay or an out-of-order arrival), or a
+    message of a stream epoch that was already replaced."""
+    FOREIGN_STREAM = "foreign_stream"
+    """A message of another stream epoch while the current sender is still alive (a second
+    sender on the key); a new epoch is taken over only after the current one fell silent."""
 
 
 _VALUE_REPR_MAX_LEN: Final = 80
@@ -148,6 +152,9 @@ class CommandMsg:
             >= 0 [J].
         energy_out_j: master port energy flowing out; 0 when off; finite, >= 0 [J].
         flags: bits of :class:`CommandFlags`.
+        epoch: the sender's stream epoch, drawn at random when the sending process starts its
+            stream, in [0, 2**63-1]; a new epoch tells the receiver a restarted sender's
+            ``seq`` starts again from 0.
     """
 
     schema_version: int
@@ -161,6 +168,7 @@ class CommandMsg:
     energy_in_j: float
     energy_out_j: float
     flags: int
+    epoch: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,6 +194,7 @@ class FeedbackMsg:
         energy_in_j: slave port energy flowing in; 0 when off; finite, >= 0 [J].
         energy_out_j: slave port energy flowing out; 0 when off; finite, >= 0 [J].
         flags: bits of :class:`FeedbackFlags`.
+        epoch: the sender's stream epoch (see :class:`CommandMsg`).
     """
 
     schema_version: int
@@ -201,6 +210,7 @@ class FeedbackMsg:
     energy_in_j: float
     energy_out_j: float
     flags: int
+    epoch: int = 0
 
 
 LinkMsg = CommandMsg | FeedbackMsg

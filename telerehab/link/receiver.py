@@ -1,6 +1,8 @@
 """Receiving end of one link stream: decode, check session and sequence, keep statistics."""
 
 import logging
+import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -24,6 +26,7 @@ MsgT = TypeVar("MsgT", CommandMsg, FeedbackMsg)
 
 _NS_PER_MS: Final = 1e6
 _MAX_WINDOW: Final = 1_000_000
+_RETIRED_EPOCHS: Final = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,6 +41,9 @@ class ReceiverConfig:
         delay_window: number of most recent delay samples kept per clock (ring buffer).
         replay_window: how many sequence numbers below the newest accepted one are remembered,
             to tell a first out-of-order arrival from a duplicate.
+        takeover_silence_s: a message of a new stream epoch (a restarted sender) is accepted
+            only when the current epoch has sent nothing accepted for this long; before that
+            it is rejected as FOREIGN_STREAM [s]. Use the slave's watchdog timeout.
     """
 
     session_id: str
@@ -45,6 +51,7 @@ class ReceiverConfig:
     deadline_s: float = 0.1
     delay_window: int = 4096
     replay_window: int = 1024
+    takeover_silence_s: float = 0.05
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -58,6 +65,7 @@ class ReceiverConfig:
         check_real(owner, "deadline_s", self.deadline_s, 0.0, 3600.0, low_open=True)
         check_int(owner, "delay_window", self.delay_window, 1, _MAX_WINDOW)
         check_int(owner, "replay_window", self.replay_window, 1, _MAX_WINDOW)
+        check_real(owner, "takeover_silence_s", self.takeover_silence_s, 0.0, 3600.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,6 +110,7 @@ class LinkStats:
             synchronised across hosts; exact within one host).
         tick_delay: delay from ``sender_tick`` to the receiver's current tick, times
             ``tick_period_s`` (the lockstep clock).
+        stream_restarts: times a new stream epoch (a restarted sender) was taken over.
     """
 
     received: int
@@ -112,6 +121,7 @@ class LinkStats:
     rejected: Mapping[RejectReason, int]
     wall_delay: DelayStats
     tick_delay: DelayStats
+    stream_restarts: int = 0
 
     @property
     def rejected_total(self) -> int:
@@ -153,6 +163,11 @@ class LinkReceiver(Generic[MsgT]):
     STALE_OR_REPLAYED. The first message accepted may carry any seq (the peer may have started
     earlier).
 
+    Each sender stamps its stream with a random epoch. A message of another epoch is rejected
+    (FOREIGN_STREAM) while the current sender is alive; once the current epoch has been silent
+    for ``takeover_silence_s`` the new epoch is taken over, its seq counted afresh, and the old
+    epoch retired: anything later from a retired epoch is STALE_OR_REPLAYED.
+
     Not thread-safe: call it from the loop that uses the messages.
     """
 
@@ -178,6 +193,10 @@ class LinkReceiver(Generic[MsgT]):
         self._seen_bits = 0
         self._seen_mask = (1 << config.replay_window) - 1
         self._last_error: MessageRejectedError | None = None
+        self._epoch: int | None = None
+        self._last_accept_s = -float("inf")
+        self._retired: deque[int] = deque(maxlen=_RETIRED_EPOCHS)
+        self._restarts = 0
 
     @staticmethod
     def for_commands(config: ReceiverConfig) -> "LinkReceiver[CommandMsg]":
@@ -219,7 +238,12 @@ class LinkReceiver(Generic[MsgT]):
         return self._last_error
 
     def receive(
-        self, data: bytes, *, wall_time_ns: int | None = None, tick: int | None = None
+        self,
+        data: bytes,
+        *,
+        wall_time_ns: int | None = None,
+        tick: int | None = None,
+        now_s: float | None = None,
     ) -> MsgT | None:
         """Decode and check one received payload.
 
@@ -229,6 +253,8 @@ class LinkReceiver(Generic[MsgT]):
                 the wall-clock one-way delay is recorded and checked against the deadline.
             tick: the receiver's current tick on the lockstep clock; if given, the tick delay
                 is recorded and checked against the deadline.
+            now_s: the receiver's clock for the epoch takeover rule [s]; by default
+                ``tick * tick_period_s`` when ``tick`` is given, else ``time.monotonic()``.
 
         Returns:
             The message if accepted, None if rejected (see :attr:`last_error` and
@@ -245,7 +271,14 @@ class LinkReceiver(Generic[MsgT]):
                     value=msg.session_id,
                     allowed=repr(self._config.session_id),
                 )
+            if now_s is None:
+                now_s = (
+                    tick * self._config.tick_period_s if tick is not None else time.monotonic()
+                )
+            if msg.epoch != self._epoch:
+                self._check_epoch(msg.epoch, now_s)
             self._check_seq(msg.seq)
+            self._last_accept_s = now_s
         except MessageRejectedError as error:
             self._reject(error)
             return None
@@ -278,7 +311,38 @@ class LinkReceiver(Generic[MsgT]):
             rejected=MappingProxyType(dict(self._rejected)),
             wall_delay=self._wall_ring.stats(),
             tick_delay=self._tick_ring.stats(),
+            stream_restarts=self._restarts,
         )
+
+    def _check_epoch(self, epoch: int, now_s: float) -> None:
+        """Take over a new stream epoch if the current one fell silent, else raise."""
+        if self._epoch is None:
+            self._epoch = epoch
+            return
+        if epoch in self._retired:
+            raise MessageRejectedError(
+                RejectReason.STALE_OR_REPLAYED,
+                "message of a retired stream epoch",
+                field="ep",
+                value=epoch,
+                allowed=f"{self._epoch} (the current epoch) or a new one",
+            )
+        silent_s = now_s - self._last_accept_s
+        if silent_s < self._config.takeover_silence_s:
+            raise MessageRejectedError(
+                RejectReason.FOREIGN_STREAM,
+                f"another sender's stream while epoch {self._epoch} is alive "
+                f"(silent {silent_s * 1e3:.1f} ms)",
+                field="ep",
+                value=epoch,
+                allowed=f"{self._epoch} until it is silent for {self._config.takeover_silence_s} s",
+            )
+        self._retired.append(self._epoch)
+        self._epoch = epoch
+        self._last_seq = None
+        self._seen_bits = 0
+        self._restarts += 1
+        _LOG.info("link %s: took over stream epoch %d", self._config.session_id, epoch)
 
     def _check_seq(self, seq: int) -> None:
         """Accept ``seq`` (updating the window and the drop count) or raise STALE_OR_REPLAYED."""

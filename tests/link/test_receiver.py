@@ -218,13 +218,49 @@ def test_every_reject_reason_has_a_crafted_input() -> None:
         RejectReason.OUT_OF_RANGE: wire(x_m=-2.5),
         RejectReason.WRONG_SESSION: wire(sid="intruder"),
         RejectReason.STALE_OR_REPLAYED: wire(seq=49),
+        RejectReason.FOREIGN_STREAM: wire(ep=999, seq=51),
     }
     assert set(crafted) == set(RejectReason)
     receiver = command_receiver()
-    assert receiver.receive(wire()) is not None  # seq 50 accepted first
+    assert receiver.receive(wire(), now_s=0.0) is not None  # seq 50 accepted first
     for reason, payload in crafted.items():
-        assert receiver.receive(payload) is None
+        assert receiver.receive(payload, now_s=0.001) is None
         assert receiver.last_error is not None and receiver.last_error.reason is reason
     stats = receiver.stats()
     assert all(stats.rejected[reason] == 1 for reason in RejectReason)
     assert_consistent(stats)
+
+
+def test_a_second_sender_is_refused_while_the_first_is_alive() -> None:
+    receiver = command_receiver()
+    assert receiver.receive(encode(make_command(10, epoch=1)), now_s=0.0) is not None
+    intruder = encode(make_command(11, epoch=2))
+    assert receiver.receive(intruder, now_s=0.049) is None
+    assert receiver.last_error is not None
+    assert receiver.last_error.reason is RejectReason.FOREIGN_STREAM
+    assert receiver.receive(encode(make_command(11, epoch=1)), now_s=0.049) is not None
+    assert receiver.stats().stream_restarts == 0
+
+
+def test_a_restarted_sender_is_taken_over_after_silence_and_the_old_epoch_retired() -> None:
+    receiver = command_receiver()
+    assert receiver.receive(encode(make_command(500, epoch=1)), now_s=1.0) is not None
+    # The new process counts seq from 0 again.
+    assert receiver.receive(encode(make_command(0, epoch=2)), now_s=1.05) is not None
+    assert receiver.last_accepted_seq == 0
+    assert receiver.receive(encode(make_command(1, epoch=2)), now_s=1.051) is not None
+    # A replay of the dead stream, even with a higher seq, is refused.
+    assert receiver.receive(encode(make_command(501, epoch=1)), now_s=2.0) is None
+    assert receiver.last_error is not None
+    assert receiver.last_error.reason is RejectReason.STALE_OR_REPLAYED
+    stats = receiver.stats()
+    assert stats.stream_restarts == 1
+    assert stats.accepted == 3
+    assert_consistent(stats)
+
+
+def test_takeover_uses_the_lockstep_clock_when_a_tick_is_given() -> None:
+    receiver = command_receiver()
+    assert receiver.receive(encode(make_command(5, epoch=1, sender_tick=5)), tick=6) is not None
+    assert receiver.receive(encode(make_command(0, epoch=2, sender_tick=7)), tick=8) is None
+    assert receiver.receive(encode(make_command(0, epoch=2, sender_tick=60)), tick=57) is not None
