@@ -117,8 +117,13 @@ class SlaveStation:
         self.held = False
 
     def hold(self, on: bool) -> None:
-        """Enter or leave safe hold: the reference stops where the grip is and stays there."""
-        if on and not self.held:
+        """Enter or leave safe hold.
+
+        In TMKT the reference speed ramps down to zero at the safety layer's acceleration limit
+        (the reference position keeps integrating, so nothing jumps) and then stays put; in the
+        RMKT modes the reference stops where the grip is.
+        """
+        if on and not self.held and self.mode != "tmkt":
             self.s_ref_m = self._s_m
             self.sd_ref_m_s = 0.0
         self.held = on
@@ -161,7 +166,7 @@ class SlaveStation:
         else:
             s_ref, sd_ref = self.s_ref_m, 0.0
         sdd_ref = (sd_ref - sd_prev) / dt
-        integrate = self.mode == "tmkt" and position_cmd_m is None and not self.held
+        integrate = self.mode == "tmkt" and (position_cmd_m is None or self.held)
         s_ref, sd_ref, sdd_ref = self.safety.limit_reference(
             self._s_m, s_ref, sd_ref, sdd_ref, f_axis, t, integrate
         )

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from telerehab.config.link import DEFAULT_SLAVE_ENDPOINT, ClockConfig, LinkConfig, NetworkConfig
 from telerehab.config.loader import bounded, check_bounds, from_mapping, load_toml
 from telerehab.errors import ConfigError
 
@@ -169,6 +170,9 @@ class ControllerConfig:
         admittance: seed 002 admittance parameters (used in ``rmkt_admittance``).
         tde: time-delay estimation.
         nullspace_frequency_hz: natural frequency of the null-space posture pull to home [Hz].
+        tmkt_drift_gain_1_s: in TMKT the reference speed is the master's speed plus this gain
+            times the position drift between the master's (re-anchored) position and the
+            reference, so losses and limits do not leave a lasting offset [1/s]; 0 = off.
     """
 
     mode: ControlMode = "tmkt"
@@ -181,6 +185,7 @@ class ControllerConfig:
     admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
     tde: TDEConfig = field(default_factory=TDEConfig)
     nullspace_frequency_hz: float = bounded(1.0, gt=0.0, le=20.0)
+    tmkt_drift_gain_1_s: float = bounded(2.0, ge=0.0, le=50.0)
 
     def __post_init__(self) -> None:
         check_bounds(self)
@@ -240,6 +245,10 @@ class SlaveConfig:
     model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    link: LinkConfig = field(
+        default_factory=lambda: LinkConfig(network=NetworkConfig(listen=(DEFAULT_SLAVE_ENDPOINT,)))
+    )
+    clock: ClockConfig = field(default_factory=ClockConfig)
 
     def __post_init__(self) -> None:
         check_bounds(self)

@@ -561,6 +561,8 @@ def _raise_key_set(obj: dict[Any, Any], expected: frozenset[str]) -> NoReturn:
 
 def _to_float(key: str, value: object) -> float:
     """Convert a field to a wire float, refusing booleans and non-numbers."""
+    if type(value) is float:  # the common case, without the slow ABC checks below
+        return value
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise MessageRejectedError(
             RejectReason.BAD_FIELD,
@@ -583,6 +585,8 @@ def _to_float(key: str, value: object) -> float:
 
 def _to_int(key: str, value: object) -> int:
     """Convert a field to a wire int, refusing booleans and non-integers."""
+    if type(value) is int:
+        return value
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise MessageRejectedError(
             RejectReason.BAD_FIELD,

@@ -199,21 +199,58 @@ class Impairment:
         Returns:
             True if the message will be delivered, False if it was lost (or overflowed).
         """
+        if len(self._heap) >= self._capacity:
+            self._pushed += 1
+            self._draw_delay()
+            self._draw_lost()
+            self._overflowed += 1
+            return False
+        due = self.schedule(now)
+        if due is None:
+            return False
+        heapq.heappush(self._heap, (due, self._counter, payload))
+        self._counter += 1
+        return True
+
+    def schedule(self, now: float) -> float | None:
+        """Decide the fate of one message sent at ``now`` without holding it.
+
+        :meth:`push` is ``schedule`` plus holding the payload until :meth:`pop_due`; a
+        lockstep link across processes calls ``schedule`` and sends the due tick with the
+        payload instead, so the receiver can hold it. The random draws are the same.
+
+        Args:
+            now: current tick (lockstep) or monotonic time [s] (real time).
+
+        Returns:
+            The delivery time (tick or [s]), or None if the message is lost.
+        """
         self._pushed += 1
         delay = self._draw_delay()
         if self._draw_lost():
             self._lost += 1
-            return False
-        if len(self._heap) >= self._capacity:
-            self._overflowed += 1
-            return False
+            return None
         due = now + delay
         if self._config.preserve_order and due < self._last_due:
             due = self._last_due
         self._last_due = due
-        heapq.heappush(self._heap, (due, self._counter, payload))
-        self._counter += 1
-        return True
+        return due
+
+    def min_delay_ticks(self) -> int:
+        """The smallest delay a message can have in lockstep, in ticks (>= 1).
+
+        Raises:
+            ConfigError: on a real-time impairment.
+        """
+        if self._tick_period_s is None:
+            raise ConfigError("min_delay_ticks needs a lockstep impairment (tick_period_s)")
+        config = self._config
+        if config.jitter_s > 0.0 and config.jitter_distribution == "normal":
+            return 1
+        low_s = max(config.delay_s - config.jitter_s, 0.0)
+        # round() in _draw_delay rounds half to even; floor(x + 0.5) - 1 is a safe lower bound
+        # for any rounding of values >= low_s.
+        return max(1, math.floor(low_s / self._tick_period_s + 0.5) - 1)
 
     def pop_due(self, now: float) -> list[bytes]:
         """Take every message due at or before ``now``.

@@ -228,6 +228,11 @@ class LinkReceiver(Generic[MsgT]):
         return self._config
 
     @property
+    def accepted(self) -> int:
+        """Messages accepted so far (cheap: for per-tick use, unlike :meth:`stats`)."""
+        return self._accepted
+
+    @property
     def last_accepted_seq(self) -> int | None:
         """Sequence number of the newest accepted message; None before the first one."""
         return self._last_seq

@@ -1,0 +1,1 @@
+"""Loop clocks: real time with absolute deadlines, and lockstep simulated time."""
