@@ -21,9 +21,10 @@ Wire format (schema version 1): one msgpack map per message, UTF-8 string keys, 
                      fb SAFE_HOLD=1 LIMIT_ACTIVE=2 PASSIVITY=4 RECORDING=8
 
 Floats are sent as float64; a decoder accepts integers where a float is expected but never
-booleans. No other key is allowed. Decoding checks, in this order: length and msgpack syntax
-(UNDECODABLE), ``v`` (WRONG_VERSION), ``type`` (WRONG_TYPE), the key set (BAD_FIELD), then each
-field in table order (BAD_FIELD, NOT_FINITE, OUT_OF_RANGE); the first failure is reported.
+booleans. No other key is allowed. Decoding checks, in this order: length, msgpack syntax, one
+map whose keys are strings each present once, no extension types (UNDECODABLE), ``v``
+(WRONG_VERSION), ``type`` (WRONG_TYPE), the key set (BAD_FIELD), then each field in table
+order (BAD_FIELD, NOT_FINITE, OUT_OF_RANGE); the first failure is reported.
 """
 
 import math
@@ -260,7 +261,14 @@ def _unpack(data: object, expected_type: MsgType | None) -> dict[Any, Any]:
         )
     try:
         # max_ext_len=0 refuses every extension type; the other limits follow from the length.
-        obj = msgpack.unpackb(data, raw=False, use_list=False, strict_map_key=True, max_ext_len=0)
+        obj = msgpack.unpackb(
+            data,
+            raw=False,
+            use_list=False,
+            strict_map_key=True,
+            max_ext_len=0,
+            ext_hook=_refuse_extension,
+        )
     except (ValueError, TypeError, OverflowError, BufferError, msgpack.UnpackException) as exc:
         # ValueError covers msgpack's FormatError, StackError, ExtraData and UnicodeDecodeError;
         # BufferError a memoryview of multi-byte items.
@@ -273,6 +281,23 @@ def _unpack(data: object, expected_type: MsgType | None) -> dict[Any, Any]:
             f"top-level msgpack object is a {type(obj).__name__}",
             allowed="one msgpack map",
         )
+    # A repeated key collapses into one dict entry (the last value wins, where another decoder
+    # might keep the first): compare the map header's entry count with what was decoded.
+    entries = _map_header_entries(data)
+    if entries != len(obj):
+        raise MessageRejectedError(
+            RejectReason.UNDECODABLE,
+            f"the map holds {entries} entries but only {len(obj)} distinct keys",
+            allowed="one msgpack map with string keys, each once",
+        )
+    for key in obj:
+        if type(key) is not str:
+            raise MessageRejectedError(
+                RejectReason.UNDECODABLE,
+                f"a map key is a {type(key).__name__}",
+                value=key,
+                allowed="one msgpack map with string keys, each once",
+            )
     version = obj.get("v")
     if type(version) is not int:
         raise MessageRejectedError(
@@ -557,6 +582,21 @@ def _raise_key_set(obj: dict[Any, Any], expected: frozenset[str]) -> NoReturn:
         value=None,
         allowed=f"exactly the keys {sorted(expected)}",
     )
+
+
+def _refuse_extension(code: int, data: bytes) -> NoReturn:
+    """The ext_hook: every extension type is refused (``max_ext_len=0`` lets empty ones by)."""
+    raise ValueError(f"extension type {code} is not allowed")
+
+
+def _map_header_entries(data: Payload) -> int:
+    """The entry count in the header of a msgpack map (the top-level object is a map)."""
+    head = data[0]
+    if 0x80 <= head <= 0x8F:
+        return int(head & 0x0F)
+    if head == 0xDE:
+        return int.from_bytes(bytes(data[1:3]), "big")
+    return int.from_bytes(bytes(data[1:5]), "big")  # 0xDF, the only other map header
 
 
 def _to_float(key: str, value: object) -> float:

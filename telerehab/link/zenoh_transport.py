@@ -23,6 +23,9 @@ from telerehab.link.transport import (
 
 _LOG = logging.getLogger(__name__)
 
+WAIT_SPIN_S: Final = 0.002
+"""How long :meth:`ZenohSubscription.wait` spins (yielding) before it polls with sleeps [s]."""
+
 ZenohMode = Literal["peer", "client"]
 """``peer``: talks directly to the peers it connects to or that connect to it; ``client``:
 talks only through the router or peer it connects to."""
@@ -194,8 +197,25 @@ class ZenohSubscription(Subscription):
         return payloads
 
     def wait(self, timeout_s: float) -> list[bytes]:
-        """See :meth:`Subscription.wait`; polls every ``WAIT_POLL_S``."""
-        return poll_until_deadline(self, timeout_s, self._key)
+        """See :meth:`Subscription.wait`.
+
+        Spins on the channel, yielding the CPU between tries, for up to ``WAIT_SPIN_S`` (a
+        sample from a peer on this host or the LAN usually arrives well within it, and a sleep
+        would add 50-100 µs of wake-up latency), then polls every ``WAIT_POLL_S``.
+        """
+        check_real("Subscription.wait", "timeout_s", timeout_s, 0.0, 1e9)
+        start = time.monotonic()
+        spin_until = start + min(WAIT_SPIN_S, timeout_s)
+        try_recv = self._subscriber.try_recv
+        while not self._closed:
+            sample = try_recv()
+            if sample is not None:
+                return [sample.payload.to_bytes(), *self.drain()]
+            if time.monotonic() >= spin_until:
+                break
+            time.sleep(0)
+        remaining = timeout_s - (time.monotonic() - start)
+        return poll_until_deadline(self, max(remaining, 0.0), self._key)
 
     def close(self) -> None:
         """See :meth:`Subscription.close`."""
