@@ -62,6 +62,116 @@ def _cmd_config_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_link_options(parser: argparse.ArgumentParser, *, both: bool = False) -> None:
+    """The options that override a side's config for one run."""
+    where = "both directions" if both else "this side's outgoing direction"
+    parser.add_argument("--session", help="session id (overrides link.session_id)")
+    parser.add_argument("--duration-s", type=float, default=None,
+                        help="simulated seconds to run (default: until Ctrl-C; teleop: 10)")
+    parser.add_argument("--clock", choices=["realtime", "lockstep"], default=None,
+                        help="overrides clock.mode")
+    parser.add_argument("--delay-ms", type=float, default=None, help=f"fixed delay on {where}")
+    parser.add_argument("--jitter-ms", type=float, default=None, help=f"jitter on {where}")
+    parser.add_argument("--loss", type=float, default=None,
+                        help=f"Bernoulli loss probability in [0, 1] on {where}")
+    parser.add_argument("--seed", type=int, default=None, help="overrides seed")
+    parser.add_argument("--out", default=None, help="folder for the signals and statistics")
+
+
+def _apply_overrides(cfg: Any, args: argparse.Namespace) -> Any:
+    """A side's config with the command-line overrides applied (validated)."""
+    import dataclasses
+
+    from telerehab.config.link import with_overrides
+
+    link = with_overrides(
+        cfg.link,
+        session_id=args.session,
+        delay_ms=args.delay_ms,
+        jitter_ms=args.jitter_ms,
+        loss=args.loss,
+    )
+    changes: dict[str, Any] = {"link": link}
+    if args.clock is not None:
+        changes["clock"] = dataclasses.replace(cfg.clock, mode=args.clock)
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    try:
+        return dataclasses.replace(cfg, **changes)
+    except TelerehabError as exc:
+        raise type(exc)(f"command line: {exc}") from None
+
+
+def _cmd_side(args: argparse.Namespace) -> int:
+    from telerehab.config.master import MasterConfig, load_master_config
+    from telerehab.config.slave import SlaveConfig, load_slave_config
+    from telerehab.teleop.process import run_process, stop_on_signals
+
+    out = Path(args.out) if args.out else None
+    with stop_on_signals() as stop:
+        if args.command == "master":
+            mcfg = load_master_config(args.config) if args.config else MasterConfig()
+            report = run_process(
+                "master",
+                master_cfg=_apply_overrides(mcfg, args),
+                duration_s=args.duration_s,
+                out_dir=out,
+                stop=stop,
+                participant=args.participant,
+                trial=args.trial,
+            )
+        else:
+            scfg = load_slave_config(args.config) if args.config else SlaveConfig()
+            report = run_process(
+                "slave",
+                slave_cfg=_apply_overrides(scfg, args),
+                duration_s=args.duration_s,
+                out_dir=out,
+                stop=stop,
+            )
+    for line in report.lines():
+        print(line, flush=True)
+    return 0
+
+
+def _cmd_teleop(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    from telerehab.config.master import MasterConfig, load_master_config
+    from telerehab.config.slave import SlaveConfig, load_slave_config
+    from telerehab.teleop.process import stop_on_signals
+    from telerehab.teleop.session import build_operator, run_pair
+
+    mcfg = load_master_config(args.master_config) if args.master_config else MasterConfig()
+    scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
+    mcfg, scfg = _apply_overrides(mcfg, args), _apply_overrides(scfg, args)
+    if args.clock is None:
+        scfg = dataclasses.replace(scfg, clock=dataclasses.replace(scfg.clock, mode="lockstep"))
+    mode = scfg.clock.mode
+    duration_s = 10.0 if args.duration_s is None else args.duration_s
+    operator = build_operator(mcfg, participant=args.participant, trial=args.trial)
+    with stop_on_signals() as stop:
+        result = run_pair(mcfg, scfg, operator, duration_s, mode, stop=stop)
+    slave, master = result.slave.table, result.master.table
+    drawer = slave.column("drawer_m")
+    print(f"teleop {mcfg.link.session_id} ({mode}): {result.timing.summary()}")
+    print(
+        f"drawer {1e3 * drawer[-1]:.1f} mm at the end (max {1e3 * drawer.max():.1f} mm); "
+        f"peak interaction force {np.abs(slave.column('force_n')).max():.1f} N; "
+        f"peak rendered force {np.abs(master.column('rendered_force_n')).max():.1f} N; "
+        f"safe holds {result.slave.holds}"
+    )
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        slave.save_npz(out / "slave.npz", {"seed": scfg.seed, "clock": mode})
+        master.save_npz(out / "master.npz", {"seed": mcfg.seed, "clock": mode})
+        print(f"signals: {out / 'master.npz'} {out / 'slave.npz'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(prog="telerehab", description=__doc__)
@@ -80,6 +190,24 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--duration-s", type=float, default=10.0,
                        help="simulated seconds to time (slave)")
     bench.set_defaults(func=_cmd_bench)
+
+    for role in ("slave", "master"):
+        side = sub.add_parser(role, help=f"run the {role} process (one side of a session)")
+        side.add_argument("--config", help=f"{role} TOML (default: built-in defaults)")
+        _add_link_options(side)
+        if role == "master":
+            side.add_argument("--participant", type=int, default=0,
+                              help="simulated participant number")
+            side.add_argument("--trial", type=int, default=0, help="trial number")
+        side.set_defaults(func=_cmd_side)
+
+    teleop = sub.add_parser("teleop", help="master and slave in one process (quick runs)")
+    teleop.add_argument("--master-config", help="master TOML")
+    teleop.add_argument("--slave-config", help="slave TOML")
+    _add_link_options(teleop, both=True)
+    teleop.add_argument("--participant", type=int, default=0)
+    teleop.add_argument("--trial", type=int, default=0)
+    teleop.set_defaults(func=_cmd_teleop)
 
     config = sub.add_parser("config", help="configuration files")
     config_sub = config.add_subparsers(dest="config_command", required=True)

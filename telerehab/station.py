@@ -102,6 +102,8 @@ class SlaveStation:
         self._tau = np.zeros(7)
         self._guard = np.zeros(7)
         self._zero3 = np.zeros(3)
+        cut_hz = cfg.controller.tmkt_command_filter_hz
+        self._cmd_alpha = 1.0 - float(np.exp(-2.0 * np.pi * cut_hz * self.dt_s))
         self.reset()
 
     def reset(self) -> None:
@@ -115,6 +117,7 @@ class SlaveStation:
         self._adm_x_m = 0.0
         self._adm_v_m_s = 0.0
         self.held = False
+        self._v_cmd_f = 0.0
 
     def hold(self, on: bool) -> None:
         """Enter or leave safe hold.
@@ -123,6 +126,8 @@ class SlaveStation:
         (the reference position keeps integrating, so nothing jumps) and then stays put; in the
         RMKT modes the reference stops where the grip is.
         """
+        if on:
+            self._v_cmd_f = 0.0
         if on and not self.held and self.mode != "tmkt":
             self.s_ref_m = self._s_m
             self.sd_ref_m_s = 0.0
@@ -159,7 +164,8 @@ class SlaveStation:
         if self.held:
             s_ref, sd_ref = self.s_ref_m, 0.0
         elif self.mode == "tmkt":
-            sd_ref = velocity_cmd_m_s
+            self._v_cmd_f += self._cmd_alpha * (velocity_cmd_m_s - self._v_cmd_f)
+            sd_ref = self._v_cmd_f
             s_ref = self.s_ref_m if position_cmd_m is None else position_cmd_m
         elif self.mode == "rmkt_admittance":
             s_ref, sd_ref = self._admittance_step(f_axis)

@@ -74,6 +74,8 @@ class _Where:
         self.path = path
 
     def child(self, name: str) -> _Where:
+        if name.startswith("["):  # an array element: field[0], not field.[0]
+            return _Where(self.source, self.path + name)
         return _Where(self.source, f"{self.path}.{name}" if self.path else name)
 
     def fail(self, value: Any, allowed: str) -> ConfigError:

@@ -173,6 +173,10 @@ class ControllerConfig:
         tmkt_drift_gain_1_s: in TMKT the reference speed is the master's speed plus this gain
             times the position drift between the master's (re-anchored) position and the
             reference, so losses and limits do not leave a lasting offset [1/s]; 0 = off.
+        tmkt_command_filter_hz: cut-off of the first-order low-pass on the master's velocity
+            command in TMKT [Hz]. The reference acceleration is the derivative of the filtered
+            command; differencing the raw command fed tick-to-tick steps back through F_e
+            (the drawer's inertial reaction) and made the force loop chatter at ~250 Hz.
     """
 
     mode: ControlMode = "tmkt"
@@ -186,6 +190,7 @@ class ControllerConfig:
     tde: TDEConfig = field(default_factory=TDEConfig)
     nullspace_frequency_hz: float = bounded(1.0, gt=0.0, le=20.0)
     tmkt_drift_gain_1_s: float = bounded(2.0, ge=0.0, le=50.0)
+    tmkt_command_filter_hz: float = bounded(50.0, gt=0.0, le=500.0)
 
     def __post_init__(self) -> None:
         check_bounds(self)

@@ -183,7 +183,7 @@ def generate_malformed(
       one. A live stream only raises the receiver's last seq, so this stays true while the
       real sender runs. With a live sender, pass as template a message the receiver has
       certainly accepted, e.g. one observed on the key with its seq lowered by a margin
-      (``dataclasses.replace(observed, seq=observed.seq - 1000)``).
+      (``observed._replace(seq=observed.seq - 1000)``).
     - FOREIGN_STREAM: while the receiver's current epoch is ``template.epoch`` and the real
       sender is alive: the message must arrive less than ``ReceiverConfig.takeover_silence_s``
       (on the receiver's clock, ``now_s``) after the receiver last accepted a message, and

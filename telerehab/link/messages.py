@@ -1,8 +1,7 @@
 """Typed, versioned link messages (master→slave command, slave→master feedback), their limits."""
 
 import enum
-from dataclasses import dataclass
-from typing import Final
+from typing import Final, NamedTuple
 
 from telerehab.errors import MessageError
 
@@ -129,13 +128,13 @@ class MessageRejectedError(MessageError):
         super().__init__(text)
 
 
-@dataclass(frozen=True, slots=True)
-class CommandMsg:
+class CommandMsg(NamedTuple):
     """Master→slave command: what the therapist's device does along the task axis.
 
-    Construction does not validate (so decoding stays fast); :func:`telerehab.link.codec.encode`
-    validates before sending and the decoders validate on receipt, so a message obtained from
-    ``decode_command`` is known to obey every limit below.
+    An immutable named tuple (cheap to build once per tick; ``msg._replace(seq=...)`` makes a
+    changed copy). Construction does not validate (so decoding stays fast);
+    :func:`telerehab.link.codec.encode` validates before sending and the decoders validate on
+    receipt, so a message obtained from ``decode_command`` is known to obey every limit below.
 
     Attributes:
         schema_version: wire schema version, SCHEMA_VERSION.
@@ -171,8 +170,7 @@ class CommandMsg:
     epoch: int = 0
 
 
-@dataclass(frozen=True, slots=True)
-class FeedbackMsg:
+class FeedbackMsg(NamedTuple):
     """Slave→master feedback: the force the robot feels and where its end effector is.
 
     Construction does not validate; see :class:`CommandMsg`.

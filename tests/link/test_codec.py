@@ -173,6 +173,7 @@ commands = st.builds(
     energies,
     energies,
     st.integers(min_value=0, max_value=7),
+    st.integers(min_value=0, max_value=2**63 - 1),
 )
 feedbacks = st.builds(
     FeedbackMsg,
@@ -189,6 +190,7 @@ feedbacks = st.builds(
     energies,
     energies,
     st.integers(min_value=0, max_value=15),
+    st.integers(min_value=0, max_value=2**63 - 1),
 )
 
 

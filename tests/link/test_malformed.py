@@ -115,7 +115,7 @@ def test_flood_is_rejected_exactly_as_labelled_while_the_live_stream_is_accepted
         if is_valid:
             sent += 1
             now_s += PERIOD_S
-            valid = dataclasses.replace(template, seq=template.seq + sent)
+            valid = template._replace(seq=template.seq + sent)
             assert receiver.receive(encode(valid), now_s=now_s) == valid
         else:  # between two valid messages: the live sender is never silent
             failure = outcome_of(receiver, next(pending), now_s + 0.5 * PERIOD_S)

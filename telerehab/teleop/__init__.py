@@ -1,0 +1,1 @@
+"""Teleoperation sessions: each side's per-tick logic, link ports, the loop, one-process runs."""

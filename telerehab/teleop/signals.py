@@ -1,0 +1,54 @@
+"""Per-tick signal tables, preallocated so that recording costs a few item writes per tick."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from telerehab.errors import DatasetError
+
+
+class SignalTable:
+    """A (ticks × columns) float64 table filled one row per tick.
+
+    Args:
+        columns: column names with units in them, e.g. ``("time_s", "force_n")``.
+        capacity: rows allocated (the run's tick count); rows past it are dropped and counted.
+    """
+
+    def __init__(self, columns: tuple[str, ...], capacity: int) -> None:
+        if len(set(columns)) != len(columns):
+            raise DatasetError(f"SignalTable: duplicate column names in {columns}")
+        self.columns = columns
+        self.index = {name: i for i, name in enumerate(columns)}
+        self.data: NDArray[np.float64] = np.full((max(capacity, 0), len(columns)), np.nan)
+        self.rows = 0
+        self.dropped = 0
+
+    def append(self, values: tuple[float, ...]) -> None:
+        """Write the next row (values in column order)."""
+        if self.rows >= self.data.shape[0]:
+            self.dropped += 1
+            return
+        self.data[self.rows] = values
+        self.rows += 1
+
+    def column(self, name: str) -> NDArray[np.float64]:
+        """The filled part of one column."""
+        return self.data[: self.rows, self.index[name]]
+
+    def save_npz(self, path: Path, meta: dict[str, Any]) -> None:
+        """Write the filled rows as one array per column plus ``meta`` as JSON text.
+
+        Plain ``numpy.load(path)`` reads it: every column is an array named after it and
+        ``meta_json`` holds the metadata.
+        """
+        arrays = {name: self.column(name).copy() for name in self.columns}
+        arrays["meta_json"] = np.array(json.dumps(meta, sort_keys=True))
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, **arrays)  # type: ignore[arg-type]
+        tmp.replace(path)

@@ -1,0 +1,215 @@
+"""The patient side of a TMKT session, one tick at a time: commands in, physics, feedback out."""
+
+from __future__ import annotations
+
+import logging
+import secrets
+import time
+from typing import Final
+
+from telerehab.config.slave import SlaveConfig
+from telerehab.link.codec import encode
+from telerehab.link.messages import (
+    FORCE_LIMIT_N,
+    SCHEMA_VERSION,
+    VELOCITY_LIMIT_M_S,
+    CommandFlags,
+    CommandMsg,
+    FeedbackFlags,
+    FeedbackMsg,
+)
+from telerehab.link.receiver import LinkReceiver, LinkStats, ReceiverConfig
+from telerehab.station import SlaveStation, StationState
+from telerehab.teleop.signals import SignalTable
+
+_LOG = logging.getLogger(__name__)
+
+SLAVE_COLUMNS: Final = (
+    "tick",
+    "time_s",
+    "wall_time_s",
+    "s_m",
+    "sd_m_s",
+    "s_ref_m",
+    "sd_ref_m_s",
+    "force_n",
+    "drawer_m",
+    "error_m",
+    "off_axis_m",
+    "cmd_position_m",
+    "cmd_velocity_m_s",
+    "cmd_age_s",
+    "hold",
+    "limits_active",
+    "accepted",
+)
+"""Columns of the slave's signal table: what was applied (after safety), per tick."""
+
+_ENABLED: Final = int(CommandFlags.ENABLE)
+_HOLD: Final = int(CommandFlags.HOLD)
+
+
+def _clip(value: float, limit: float) -> float:
+    return limit if value > limit else -limit if value < -limit else value
+
+
+class SlaveSide:
+    """The slave's per-tick logic, independent of clock and transport.
+
+    Each tick: the commands due are checked by the receiver; the watchdog decides whether the
+    master is alive; the station ticks (tracking the master's velocity, or holding); the
+    feedback message is built from the applied state.
+
+    Args:
+        cfg: the slave configuration.
+        realtime: whether wall-clock delay statistics are meaningful (real-time clock).
+        capacity_ticks: rows to allocate for the signal table.
+        station: an existing station to drive (built from ``cfg`` if None).
+    """
+
+    def __init__(
+        self,
+        cfg: SlaveConfig,
+        *,
+        realtime: bool,
+        capacity_ticks: int,
+        station: SlaveStation | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.station = station if station is not None else SlaveStation(cfg)
+        self.dt_s = cfg.sim.timestep_s
+        link = cfg.link
+        self.session_id = link.session_id
+        self.receiver = LinkReceiver.for_commands(
+            ReceiverConfig(
+                link.session_id,
+                tick_period_s=self.dt_s,
+                deadline_s=link.late_after_s,
+                takeover_silence_s=link.watchdog_timeout_s,
+            )
+        )
+        self.realtime = realtime
+        self.epoch = secrets.randbits(62)
+        self.table = SignalTable(SLAVE_COLUMNS, capacity_ticks)
+        self.watchdog_timeout_s = link.watchdog_timeout_s
+        self.drift_gain_1_s = cfg.controller.tmkt_drift_gain_1_s
+        self._cmd: CommandMsg | None = None
+        self._cmd_time_s = -float("inf")
+        self._engaged = False
+        self._offset_m = 0.0
+        self._seq = 0
+        self.holds = 0
+        """Times the slave entered safe hold after having been engaged."""
+        self.hold_events: list[tuple[float, str]] = []
+        """(sim time [s], reason) of every hold entered and every resume."""
+        self.last_state: StationState | None = None
+        self.station.hold(True)
+
+    @property
+    def engaged(self) -> bool:
+        """Whether the slave follows the master now (False: safe hold)."""
+        return self._engaged
+
+    def stats(self) -> LinkStats:
+        """The command receiver's statistics."""
+        return self.receiver.stats()
+
+    def step(self, tick: int, now_s: float, received: list[bytes]) -> bytes:
+        """Run one tick.
+
+        Args:
+            tick: the loop tick.
+            now_s: the clock's now (monotonic deadline [s] or tick × period).
+            received: the command payloads due at this tick.
+
+        Returns:
+            The encoded feedback message of this tick.
+        """
+        wall_ns = time.time_ns()
+        receiver = self.receiver
+        for payload in received:
+            msg = receiver.receive(
+                payload,
+                wall_time_ns=wall_ns if self.realtime else None,
+                tick=None if self.realtime else tick,
+                now_s=now_s,
+            )
+            if msg is not None:
+                self._cmd = msg
+                self._cmd_time_s = now_s
+        cmd = self._cmd
+        age_s = now_s - self._cmd_time_s
+        alive = cmd is not None and age_s < self.watchdog_timeout_s
+        wants = cmd is not None and cmd.flags & _ENABLED and not cmd.flags & _HOLD
+        station = self.station
+        if alive and wants and cmd is not None:
+            if not self._engaged:
+                # (Re)engage without a jump: the master's position is taken relative to where the
+                # reference is now, whatever either side did while the link was down.
+                self._offset_m = station.s_ref_m - cmd.position_m
+                self._engaged = True
+                station.hold(False)
+                self.hold_events.append((station.sim.time_s, "engaged"))
+                _LOG.info("slave engaged at t=%.3f s (epoch %d)", station.sim.time_s, cmd.epoch)
+            drift_m = cmd.position_m + self._offset_m - station.s_ref_m
+            velocity_cmd = cmd.velocity_m_s + self.drift_gain_1_s * drift_m
+        else:
+            if self._engaged:
+                self._engaged = False
+                station.hold(True)
+                self.holds += 1
+                reason = "watchdog" if not alive else "master asked"
+                self.hold_events.append((station.sim.time_s, reason))
+                _LOG.warning(
+                    "slave safe hold at t=%.3f s (%s; last command %.1f ms ago)",
+                    station.sim.time_s,
+                    reason,
+                    age_s * 1e3,
+                )
+            velocity_cmd = 0.0
+        state = station.tick(velocity_cmd_m_s=velocity_cmd)
+        self.last_state = state
+        flags = 0
+        if not self._engaged:
+            flags |= FeedbackFlags.SAFE_HOLD
+        if state.limits_active:
+            flags |= FeedbackFlags.LIMIT_ACTIVE
+        self.table.append(
+            (
+                float(tick),
+                state.time_s,
+                wall_ns * 1e-9,
+                state.s_m,
+                state.sd_m_s,
+                state.s_ref_m,
+                state.sd_ref_m_s,
+                state.force_n,
+                state.drawer_m,
+                state.error_m,
+                state.off_axis_m,
+                cmd.position_m if cmd is not None else float("nan"),
+                velocity_cmd,
+                age_s if cmd is not None else float("nan"),
+                0.0 if self._engaged else 1.0,
+                1.0 if state.limits_active else 0.0,
+                float(receiver.accepted),
+            )
+        )
+        feedback = FeedbackMsg(
+            schema_version=SCHEMA_VERSION,
+            session_id=self.session_id,
+            seq=self._seq,
+            sender_tick=tick,
+            sender_time_s=state.time_s,
+            sender_wall_time_ns=wall_ns,
+            force_n=_clip(state.force_n, FORCE_LIMIT_N),
+            position_m=state.s_m,
+            velocity_m_s=_clip(state.sd_m_s, VELOCITY_LIMIT_M_S),
+            drawer_position_m=state.drawer_m,
+            energy_in_j=0.0,
+            energy_out_j=0.0,
+            flags=int(flags),
+            epoch=self.epoch,
+        )
+        self._seq += 1
+        return encode(feedback)

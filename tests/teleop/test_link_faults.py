@@ -1,0 +1,199 @@
+"""The link's delays, the slave's watchdog and malformed floods, with real processes over Zenoh."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from telerehab.config.link import with_overrides
+from telerehab.config.master import MasterConfig
+from telerehab.config.slave import SlaveConfig
+from telerehab.link.codec import decode_command
+from telerehab.link.keys import command_key
+from telerehab.link.malformed import expected_counts, generate_malformed
+from telerehab.link.messages import RejectReason
+from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport
+from telerehab.teleop.session import build_operator, run_pair
+
+from .procs import free_port, session_name, start_side, write_configs
+
+pytestmark = pytest.mark.integration
+
+DT_S = 0.001
+
+
+def _configs(tmp_path: Path, prefix: str) -> tuple[Path, Path, str, str]:
+    port = free_port()
+    session = session_name(prefix)
+    endpoint = f"tcp/127.0.0.1:{port}"
+    slave_cfg, master_cfg = write_configs(tmp_path, session, listen=endpoint, connect=endpoint)
+    return slave_cfg, master_cfg, session, endpoint
+
+
+def _run_pair_of_processes(
+    tmp_path: Path, name: str, master_args: list[str], seconds: float
+) -> dict[str, object]:
+    slave_cfg, master_cfg, _, _ = _configs(tmp_path / name, name)
+    out = tmp_path / name / "run"
+    slave = start_side("slave", slave_cfg, out, ["--duration-s", str(seconds + 4)])
+    master = start_side("master", master_cfg, out, ["--duration-s", str(seconds), *master_args])
+    try:
+        code, text = master.finish(60)
+        assert code == 0, text
+        code, text = slave.finish(60)
+        assert code == 0, text
+    finally:
+        master.stop()
+        slave.stop()
+    return slave.stats()
+
+
+def test_realtime_injected_delay_adds_exactly_its_value_to_the_measured_one_way_delay(
+    tmp_path: Path,
+) -> None:
+    base = _run_pair_of_processes(tmp_path, "base", [], 3.0)
+    delayed = _run_pair_of_processes(tmp_path, "d50", ["--delay-ms", "50"], 3.0)
+    base_ms = base["link"]["wall_delay_ms"]["p50_ms"]  # type: ignore[index]
+    delayed_ms = delayed["link"]["wall_delay_ms"]["p50_ms"]  # type: ignore[index]
+    assert delayed_ms - base_ms == pytest.approx(50.0, abs=1.0)
+    assert delayed["link"]["accepted"] > 2500  # type: ignore[index]
+
+
+def test_lockstep_delay_is_exactly_d_ticks_in_both_directions() -> None:
+    def delayed(cfg):  # type: ignore[no-untyped-def]
+        link = with_overrides(cfg.link, delay_ms=20.0)
+        return dataclasses.replace(cfg, link=link)
+
+    mcfg, scfg = delayed(MasterConfig()), delayed(SlaveConfig())
+    result = run_pair(mcfg, scfg, build_operator(mcfg), 1.0, "lockstep")
+    for stats in (result.slave.stats(), result.master.stats()):
+        assert stats.accepted == 1000 - 20
+        assert stats.tick_delay.mean_ms == pytest.approx(20.0, abs=1e-9)
+        assert stats.tick_delay.max_ms == pytest.approx(20.0, abs=1e-9)
+        assert stats.tick_delay.p50_ms == pytest.approx(20.0, abs=1e-9)
+    # Without injection it is the one tick of any sampled loop.
+    result = run_pair(MasterConfig(), SlaveConfig(), build_operator(MasterConfig()), 0.5,
+                      "lockstep")
+    assert result.slave.stats().tick_delay.max_ms == pytest.approx(1.0, abs=1e-9)
+    assert result.slave.stats().tick_delay.mean_ms == pytest.approx(1.0, abs=1e-9)
+
+
+def test_killing_the_master_holds_the_slave_and_a_new_master_resumes(tmp_path: Path) -> None:
+    slave_cfg, master_cfg, _, _ = _configs(tmp_path, "kill")
+    out = tmp_path / "run"
+    slave = start_side("slave", slave_cfg, out, ["--duration-s", "18"])
+    first = start_side("master", master_cfg, tmp_path / "m1", ["--duration-s", "60"])
+    second = None
+    try:
+        time.sleep(5.5)  # the first therapist is opening the drawer
+        first.proc.kill()
+        first.proc.wait(10)
+        time.sleep(1.5)  # the slave is alone
+        second = start_side("master", master_cfg, tmp_path / "m2", ["--duration-s", "8"])
+        code, text = second.finish(60)
+        assert code == 0, text
+        code, text = slave.finish(60)
+        assert code == 0, text
+    finally:
+        first.stop()
+        if second is not None:
+            second.stop()
+        slave.stop()
+    s = slave.signals()
+    accepted = s["accepted"]
+    hold = s["hold"]
+    t = s["time_s"]
+    # The first master's last command: where the accepted count stops rising for a long while.
+    rises = np.flatnonzero(np.diff(accepted) > 0)
+    gaps = np.diff(rises)
+    i_gap = int(np.argmax(gaps))
+    assert gaps[i_gap] > 1000  # more than a second without commands
+    last_cmd = rises[i_gap] + 1
+    resumed = rises[i_gap + 1] + 1
+    assert hold[last_cmd] == 0.0  # it was engaged when the master died
+    moving = np.abs(s["sd_m_s"][last_cmd - 200 : last_cmd]).max()
+    assert moving > 0.005  # and moving: the hold has something to stop
+    hold_start = last_cmd + int(np.argmax(hold[last_cmd:] == 1.0))
+    assert (t[hold_start] - t[last_cmd]) <= 0.05 + 2 * DT_S
+    settle = last_cmd + int(0.2 / DT_S)
+    alone = slice(settle, resumed)
+    assert np.abs(s["sd_m_s"][alone]).max() < 0.001
+    assert hold[settle:resumed].min() == 1.0
+    assert np.abs(s["force_n"]).max() < 60.0
+    # The second master takes over within the watchdog silence and the trial goes on.
+    re_engage = resumed + int(np.argmax(hold[resumed:] == 0.0))
+    assert (t[re_engage] - t[resumed]) < 0.1
+    drawer_at_resume = s["drawer_m"][re_engage]
+    step = np.abs(np.diff(s["s_ref_m"][re_engage - 5 : re_engage + 50])).max()
+    assert step < 0.3 * DT_S * 1.01  # no jump: at most the speed limit per tick
+    assert s["drawer_m"][re_engage:].max() >= 0.24
+    assert drawer_at_resume < 0.24
+    stats = slave.stats()
+    assert stats["link"]["stream_restarts"] == 1
+    assert stats["holds"] >= 1
+
+
+def test_a_flood_of_malformed_commands_is_rejected_and_counted_while_a_master_runs(
+    tmp_path: Path,
+) -> None:
+    slave_cfg, master_cfg, session, endpoint = _configs(tmp_path, "flood")
+    # The attacker is a peer on the path: it listens, and the master connects to it too (so it
+    # sees the live commands, like an eavesdropper would), and it connects to the slave.
+    spy_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    master_cfg.write_text(
+        f'[link]\nsession_id = "{session}"\n[link.network]\n'
+        f'connect = ["{endpoint}", "{spy_endpoint}"]\n'
+    )
+    attacker = ZenohTransport(
+        ZenohConfig(
+            mode="peer",
+            listen_endpoints=(spy_endpoint,),
+            connect_endpoints=(endpoint,),
+            subscriber_channel="fifo",
+        )
+    )
+    out = tmp_path / "run"
+    slave = start_side("slave", slave_cfg, out, ["--duration-s", "12"])
+    master = start_side("master", master_cfg, tmp_path / "m", ["--duration-s", "9"])
+    try:
+        key = command_key(session)
+        spy = attacker.subscribe(key)
+        attacker.advertise(key, "block")
+        observed = decode_command(spy.wait(20.0)[-1])
+        time.sleep(0.5)  # past the master's start-up
+        observed = decode_command(spy.wait(5.0)[-1])
+        spy.close()  # its own FIFO would fill with the flood and block the publisher
+        template = observed._replace(seq=max(observed.seq - 1000, 0))
+        messages = generate_malformed(
+            10_000, np.random.default_rng(5), session_id=session, template=template
+        )
+        start = time.monotonic()
+        for i, message in enumerate(messages):
+            attacker.publish(key, message.payload)
+            if i % 20 == 19:
+                # 20 per millisecond: the slave decodes them within its ticks.
+                while time.monotonic() < start + (i + 1) / 20_000:
+                    time.sleep(0.0002)
+        code, text = master.finish(60)
+        assert code == 0, text
+        code, text = slave.finish(60)
+        assert code == 0, text
+    finally:
+        attacker.close()
+        master.stop()
+        slave.stop()
+    stats = slave.stats()["link"]
+    expected = expected_counts(messages)
+    assert sum(expected.values()) == 10_000
+    assert {RejectReason(k): v for k, v in stats["rejected"].items()} == expected
+    assert stats["received"] == stats["accepted"] + 10_000
+    sent_by_master = master.stats()["ticks"]
+    assert 0.9 * sent_by_master <= stats["accepted"] <= sent_by_master
+    assert stats["stream_restarts"] == 0
+    signals = slave.signals()
+    assert signals["drawer_m"].max() >= 0.24
+    assert np.abs(signals["force_n"]).max() < 60.0
