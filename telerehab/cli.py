@@ -37,7 +37,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "slave":
         from telerehab.experiments.slave_bench import run_slave_bench
 
-        result = run_slave_bench(duration_s=args.duration_s)
+        result = run_slave_bench(duration_s=args.duration_s or 10.0)
+    elif args.what == "link":
+        from telerehab.experiments.link_bench import run_link_bench
+
+        result = run_link_bench(rt_duration_s=args.duration_s if args.duration_s else 30.0)
     elif args.what == "gmr":
         from telerehab.learning.bench import run_gmr_bench
 
@@ -185,10 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_cmd_demo)
 
     bench = sub.add_parser("bench", help="benchmarks that print their figures")
-    bench.add_argument("what", choices=["slave", "gmr"])
+    bench.add_argument("what", choices=["slave", "link", "gmr"])
     bench.add_argument("--json", action="store_true", help="last line: one JSON object")
-    bench.add_argument("--duration-s", type=float, default=10.0,
-                       help="simulated seconds to time (slave)")
+    bench.add_argument("--duration-s", type=float, default=None,
+                       help="seconds to time (slave: simulated, default 10; link: the real-time "
+                            "run, default 30)")
     bench.set_defaults(func=_cmd_bench)
 
     for role in ("slave", "master"):

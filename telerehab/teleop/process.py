@@ -24,7 +24,7 @@ from telerehab.teleop.master_side import MasterSide
 from telerehab.teleop.ports import LinkPort, LockstepPort, RealtimePort
 from telerehab.teleop.session import build_operator, make_port
 from telerehab.teleop.slave_side import SlaveSide
-from telerehab.timing.clock import ClockMode, make_clock
+from telerehab.timing.clock import ClockMode, make_clock, prepare_realtime_thread
 
 _LOG = logging.getLogger(__name__)
 
@@ -190,6 +190,8 @@ def run_process(
         if role == "master" or not realtime:
             _handshake(transport, port, cfg_link, role)
         clock = make_clock(mode, period_s, clock_cfg.on_time_tolerance_s)
+        if realtime:
+            _LOG.info("%s: real-time tuning: %s", role, ", ".join(prepare_realtime_thread()))
         result = run_loop(side, port, clock, n_ticks, stop)
     finally:
         if port is not None:

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import abc
+import ctypes
+import logging
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
 from typing import Final, Literal
@@ -19,6 +23,39 @@ _SPIN_S: Final = 0.0002
 """The last part of a real-time wait is spent yielding in a loop, not sleeping: Linux's sleep
 wakes 50–100 µs late, which alone would eat the 0.5 ms lateness budget under load."""
 _LATENESS_BUCKETS: Final = 4096
+_PR_SET_TIMERSLACK: Final = 29  # <linux/prctl.h>
+_NICE_REALTIME: Final = -10
+
+_LOG = logging.getLogger(__name__)
+
+
+def prepare_realtime_thread() -> list[str]:
+    """Best-effort tuning of the calling thread for a 1 kHz loop; returns what was applied.
+
+    - timer slack cut to 1 ns (Linux ``prctl``): a sleep then ends within a few µs of its
+      deadline instead of up to 50 µs after it;
+    - CPU priority raised to nice -10 when the process may (root or CAP_SYS_NICE), so other
+      work on the host does not preempt the control loop as easily. SCHED_FIFO is not used: the
+      loop's final spin would then starve Zenoh's own threads on a two-core host.
+
+    Neither is needed for correctness; what could not be applied is logged and skipped.
+    """
+    applied: list[str] = []
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0:
+                applied.append("timer slack 1 ns")
+        except OSError as exc:  # pragma: no cover - libc always loads on Linux
+            _LOG.info("timer slack unchanged: %s", exc)
+    try:
+        current = os.getpriority(os.PRIO_PROCESS, 0)
+        if current > _NICE_REALTIME:
+            os.setpriority(os.PRIO_PROCESS, 0, _NICE_REALTIME)
+        applied.append(f"nice {_NICE_REALTIME}")
+    except (OSError, AttributeError) as exc:
+        _LOG.info("priority unchanged (%s)", exc)
+    return applied
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,155 @@
+"""``telerehab bench link``: real-time timing, lockstep speed and the link's cost over bare Zenoh.
+
+Every figure is measured in this run, with its baseline beside it:
+
+- real time: master and slave as two processes over Zenoh TCP on loopback at 1 kHz for
+  ``rt_duration_s``; the share of ticks that started within 0.5 ms of their deadline on each side
+  and the p99 lateness;
+- lockstep: simulated seconds per wall second of the same TMKT trial in one process (in-memory
+  link) and across two processes over Zenoh, beside the slave station alone (no link, no master)
+  and a bare ``mj_step`` loop of the same scene;
+- round trip: the project's link (encode, publish, decode and check on both sides) against a bare
+  Zenoh ping-pong of the same payload size between two processes.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+
+from telerehab.config.master import MasterConfig
+from telerehab.config.slave import SlaveConfig
+from telerehab.errors import TelerehabError
+from telerehab.experiments.link_rtt import run_rtt_bench
+from telerehab.station import SlaveStation
+from telerehab.teleop.session import build_operator, run_pair
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+def _two_processes(clock: str, duration_s: float, folder: Path) -> dict[str, dict[str, Any]]:
+    """Run master and slave as two processes; return their statistics files."""
+    port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    session = f"bench-{clock}-{port}"
+    slave_cfg = folder / "slave.toml"
+    master_cfg = folder / "master.toml"
+    slave_cfg.write_text(
+        f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["{endpoint}"]\n'
+    )
+    master_cfg.write_text(
+        f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{endpoint}"]\n'
+    )
+    out = folder / clock
+    common = ["--clock", clock, "--out", str(out)]
+    slave_extra = duration_s + (3.0 if clock == "realtime" else 0.0)
+    argv = [sys.executable, "-m", "telerehab.cli"]
+    procs = [
+        subprocess.Popen(
+            [*argv, "slave", "--config", str(slave_cfg), "--duration-s", str(slave_extra), *common],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        ),
+        subprocess.Popen(
+            [*argv, "master", "--config", str(master_cfg), "--duration-s", str(duration_s),
+             *common],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        ),
+    ]
+    try:
+        for proc in reversed(procs):
+            text, _ = proc.communicate(timeout=duration_s * 20 + 120)
+            if proc.returncode != 0:
+                raise TelerehabError(f"bench link: a side failed ({proc.returncode}):\n{text}")
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return {
+        role: json.loads((out / f"{role}_stats.json").read_text()) for role in ("master", "slave")
+    }
+
+
+def _station_alone_rtf(duration_s: float) -> tuple[float, float]:
+    """(slave station alone, bare mj_step) simulated seconds per wall second."""
+    station = SlaveStation(SlaveConfig())
+    station.hold(False)
+    n = round(duration_s / station.dt_s)
+    start = time.perf_counter()
+    for _ in range(n):
+        station.tick(velocity_cmd_m_s=0.0)
+    station_rtf = duration_s / (time.perf_counter() - start)
+    model, data = station.sim.model, station.sim.data
+    start = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    return station_rtf, duration_s / (time.perf_counter() - start)
+
+
+def run_link_bench(
+    *, rt_duration_s: float = 30.0, lockstep_duration_s: float = 10.0, rtt_samples: int = 2000
+) -> dict[str, Any]:
+    """Measure everything listed in the module docstring.
+
+    Args:
+        rt_duration_s: length of the real-time run [s].
+        lockstep_duration_s: simulated length of each lockstep run [s].
+        rtt_samples: round trips per path (raw and link).
+
+    Returns:
+        The figures; the keys the issue names are ``rt_on_time_pct_master``,
+        ``rt_on_time_pct_slave``, ``rt_p99_late_ms``, ``lockstep_inproc_rtf``,
+        ``lockstep_zenoh_rtf`` and ``rtt_ratio_vs_raw_zenoh``.
+    """
+    result: dict[str, Any] = {}
+    mcfg = MasterConfig()
+    pair = run_pair(mcfg, SlaveConfig(), build_operator(mcfg), lockstep_duration_s, "lockstep")
+    result["lockstep_inproc_rtf"] = pair.timing.realtime_factor
+    station_rtf, step_rtf = _station_alone_rtf(min(lockstep_duration_s, 5.0))
+    result["baseline_station_alone_rtf"] = station_rtf
+    result["baseline_bare_mj_step_rtf"] = step_rtf
+    with tempfile.TemporaryDirectory(prefix="telerehab-bench-") as tmp:
+        folder = Path(tmp)
+        lockstep = _two_processes("lockstep", lockstep_duration_s, folder)
+        result["lockstep_zenoh_rtf"] = min(
+            lockstep[role]["timing"]["realtime_factor"] for role in ("master", "slave")
+        )
+        result["lockstep_zenoh_wait_s"] = {
+            role: lockstep[role]["sections"]["link_in_s"] for role in ("master", "slave")
+        }
+        realtime = _two_processes("realtime", rt_duration_s, folder)
+    for role in ("master", "slave"):
+        timing = realtime[role]["timing"]
+        result[f"rt_on_time_pct_{role}"] = timing["on_time_pct"]
+        result[f"rt_p99_late_ms_{role}"] = timing["p99_late_ms"]
+        result[f"rt_overruns_{role}"] = timing["overruns"]
+        result[f"rt_ticks_{role}"] = timing["ticks"]
+    result["rt_p99_late_ms"] = max(result["rt_p99_late_ms_master"], result["rt_p99_late_ms_slave"])
+    result["rt_one_way_delay_p50_ms"] = realtime["slave"]["link"]["wall_delay_ms"]["p50_ms"]
+    rtt = run_rtt_bench(n_samples=rtt_samples)
+    result.update({key if key.startswith("rtt") else f"rtt_{key}": v for key, v in rtt.items()})
+    result["targets"] = {
+        "rt_on_time_pct >= 99.5": min(result["rt_on_time_pct_master"],
+                                      result["rt_on_time_pct_slave"]) >= 99.5,
+        "lockstep_inproc_rtf >= 10": result["lockstep_inproc_rtf"] >= 10.0,
+        "lockstep_zenoh_rtf >= 5": result["lockstep_zenoh_rtf"] >= 5.0,
+        "rtt_ratio_vs_raw_zenoh <= 1.5": result["rtt_ratio_vs_raw_zenoh"] <= 1.5,
+    }
+    return result
