@@ -87,13 +87,16 @@ def run_tmkt(seed: int) -> Trial:
     reflection = ForceReflection(cfg.reflection, device.position_m)
     n = int(round(TRIAL_S / dt))
     drawer, hand, rendered = np.zeros(n), np.zeros(n), np.zeros(n)
-    force_e = 0.0
+    force_e = force_f = 0.0
+    # The master's force filter, as MasterSide applies it (reflection.force_filter_hz).
+    alpha = 1.0 - np.exp(-2.0 * np.pi * cfg.reflection.force_filter_hz * dt)
     seen: float | None = None  # nothing displayed before the first feedback
     for k in range(n):
         view = OperatorView(k * dt, reflection.to_slave_position_m(device.position_m),
                             reflection.to_slave_velocity_m_s(device.velocity_m_s), seen)
         f = therapist.hand_force_n(view)
-        d = device.step(f, reflection.render_n(force_e))
+        force_f += alpha * (force_e - force_f)
+        d = device.step(f, reflection.render_n(force_f))
         s = station.tick(velocity_cmd_m_s=reflection.to_slave_velocity_m_s(d.velocity_m_s))
         force_e, seen = s.force_n, s.drawer_m
         drawer[k], hand[k], rendered[k] = s.drawer_m, f, d.rendered_force_n
