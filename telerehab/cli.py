@@ -59,10 +59,23 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_config_check(args: argparse.Namespace) -> int:
-    from telerehab.config.slave import load_slave_config
+    from telerehab.config.loader import load_toml
+    from telerehab.config.master import master_config_from_mapping
+    from telerehab.config.slave import slave_config_from_mapping
 
-    cfg = load_slave_config(args.path)
-    print(f"{args.path}: ok (mode {cfg.controller.mode}, scene {cfg.sim.scene})")
+    data = load_toml(args.path)
+    side = args.side
+    if side is None:
+        master_only = {"device", "reflection", "therapist", "operator", "replay"}
+        side = "master" if master_only & set(data) else "slave"
+    if side == "master":
+        mcfg = master_config_from_mapping(data, str(args.path), Path(args.path).parent)
+        print(f"{args.path}: ok (master, operator {mcfg.operator}, session "
+              f"{mcfg.link.session_id}, clock {mcfg.clock.mode})")
+    else:
+        scfg = slave_config_from_mapping(data, str(args.path))
+        print(f"{args.path}: ok (slave, mode {scfg.controller.mode}, scene {scfg.sim.scene}, "
+              f"session {scfg.link.session_id}, clock {scfg.clock.mode})")
     return 0
 
 
@@ -216,8 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     config = sub.add_parser("config", help="configuration files")
     config_sub = config.add_subparsers(dest="config_command", required=True)
-    check = config_sub.add_parser("check", help="validate a slave config file")
+    check = config_sub.add_parser("check", help="validate a slave or master config file")
     check.add_argument("path")
+    check.add_argument("--side", choices=["slave", "master"], default=None,
+                       help="which side's file (default: guessed from its sections)")
     check.set_defaults(func=_cmd_config_check)
     return parser
 

@@ -35,3 +35,18 @@ def test_bad_config_exits_non_zero_with_one_line(tmp_path: Path,
     assert main(["config", "check", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "safety.max_force_n = -1" in err
+
+
+def test_config_check_accepts_both_shipped_configs(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config", "check", "configs/slave.toml"]) == 0
+    assert main(["config", "check", "configs/master.toml"]) == 0
+    out = capsys.readouterr().out
+    assert "ok (slave" in out and "ok (master" in out
+
+
+def test_a_bad_override_on_the_command_line_is_one_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["teleop", "--duration-s", "0.01", "--loss", "1.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "loss_prob" in err[0] and "command line" in err[0]
