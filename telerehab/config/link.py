@@ -9,6 +9,7 @@ from telerehab.config.loader import bounded, check_bounds
 from telerehab.errors import ConfigError
 from telerehab.link.impairment import ImpairmentConfig
 from telerehab.link.keys import is_valid_session_id
+from telerehab.link.receiver import ReceiverConfig
 from telerehab.link.zenoh_transport import ZenohConfig
 from telerehab.timing.clock import ClockMode
 
@@ -75,6 +76,19 @@ class LinkConfig:
     watchdog_timeout_s: float = bounded(0.05, ge=0.002, le=10.0)
     lockstep_peer_timeout_s: float = bounded(10.0, gt=0.0, le=3600.0)
     start_timeout_s: float = bounded(30.0, gt=0.0, le=86400.0)
+
+    def receiver(self, tick_period_s: float) -> ReceiverConfig:
+        """How this side's receiver judges the peer's messages.
+
+        Args:
+            tick_period_s: the loop period [s].
+        """
+        return ReceiverConfig(
+            self.session_id,
+            tick_period_s=tick_period_s,
+            deadline_s=self.late_after_s,
+            takeover_silence_s=self.watchdog_timeout_s,
+        )
 
     def __post_init__(self) -> None:
         check_bounds(self)

@@ -24,7 +24,7 @@ from telerehab.link.messages import (
     CommandMsg,
     FeedbackMsg,
 )
-from telerehab.link.receiver import LinkReceiver, LinkStats, ReceiverConfig
+from telerehab.link.receiver import LinkReceiver, LinkStats
 from telerehab.teleop.signals import SignalTable
 
 _LOG = logging.getLogger(__name__)
@@ -89,14 +89,7 @@ class MasterSide:
         self.reflection = ForceReflection(cfg.reflection, self.device.position_m)
         link = cfg.link
         self.session_id = link.session_id
-        self.receiver = LinkReceiver.for_feedback(
-            ReceiverConfig(
-                link.session_id,
-                tick_period_s=self.dt_s,
-                deadline_s=link.late_after_s,
-                takeover_silence_s=link.watchdog_timeout_s,
-            )
-        )
+        self.receiver = LinkReceiver.for_feedback(link.receiver(self.dt_s))
         self.realtime = realtime
         self.epoch = secrets.randbits(62)
         self.table = SignalTable(MASTER_COLUMNS, capacity_ticks)

@@ -18,7 +18,7 @@ from telerehab.link.messages import (
     FeedbackFlags,
     FeedbackMsg,
 )
-from telerehab.link.receiver import LinkReceiver, LinkStats, ReceiverConfig
+from telerehab.link.receiver import LinkReceiver, LinkStats
 from telerehab.station import SlaveStation, StationState
 from telerehab.teleop.signals import SignalTable
 
@@ -80,14 +80,7 @@ class SlaveSide:
         self.dt_s = cfg.sim.timestep_s
         link = cfg.link
         self.session_id = link.session_id
-        self.receiver = LinkReceiver.for_commands(
-            ReceiverConfig(
-                link.session_id,
-                tick_period_s=self.dt_s,
-                deadline_s=link.late_after_s,
-                takeover_silence_s=link.watchdog_timeout_s,
-            )
-        )
+        self.receiver = LinkReceiver.for_commands(link.receiver(self.dt_s))
         self.realtime = realtime
         self.epoch = secrets.randbits(62)
         self.table = SignalTable(SLAVE_COLUMNS, capacity_ticks)
