@@ -102,6 +102,13 @@ class SlaveStation:
         self._tau = np.zeros(7)
         self._guard = np.zeros(7)
         self._zero3 = np.zeros(3)
+        # Per-tick constants and views, looked up once: the joint state (views of the
+        # simulation's buffers), the wrench buffer [force; torque] (2, 3), the axis as floats.
+        self._q_view = self.sim.q_rad
+        self._qd_view = self.sim.qd_rad_s
+        self._wrench = np.zeros((2, 3))
+        self._axis_xyz = tuple(self.task.axis_world.tolist())
+        self._ee_mass_kg = self.sim.ee_mass_kg
         cut_hz = cfg.controller.tmkt_command_filter_hz
         self._cmd_alpha = 1.0 - float(np.exp(-2.0 * np.pi * cut_hz * self.dt_s))
         self.reset()
@@ -152,14 +159,16 @@ class SlaveStation:
         """
         sim, dt = self.sim, self.dt_s
         t = sim.time_s
-        q = sim.q_rad
-        qd = sim.qd_rad_s
-        force_world, torque_world = sim.wrist_wrench_world()
+        q = self._q_view
+        qd = self._qd_view
+        force_world, torque_world = sim.wrist_wrench_world(self._wrench)
         # The sensor also feels the end-effector's own inertia; add back m_ee times the axis
         # acceleration commanded last tick (noise-free, unlike a differentiated measurement).
         # The reading is that of the previous physics step, driven by last tick's command.
         acc_prev = self.controller.out.acc_axis_m_s2
-        f_axis = float(self.task.axis_world @ force_world) + self.sim.ee_mass_kg * acc_prev
+        ax, ay, az = self._axis_xyz
+        fx, fy, fz = force_world.tolist()
+        f_axis = (ax * fx + ay * fy + az * fz) + self._ee_mass_kg * acc_prev  # a·F + m_ee ẍ_prev
         sd_prev = self.sd_ref_m_s
         if self.held:
             s_ref, sd_ref = self.s_ref_m, 0.0
@@ -180,32 +189,27 @@ class SlaveStation:
             self._adm_x_m, self._adm_v_m_s = s_ref, sd_ref
         self.s_ref_m, self.sd_ref_m_s = s_ref, sd_ref
         guard = self._guard
-        guard[:] = 0.0
-        self.safety.joint_guard_accel(q, qd, guard, t)
+        guard.fill(0.0)
+        safety = self.safety
+        safety.joint_guard_accel(q, qd, guard, t)
         f_fed = f_axis if self._feed_force else 0.0
-        out = self.controller.compute(
+        controller = self.controller
+        out = controller.compute(
             q, qd, s_ref, sd_ref, sdd_ref, f_fed, guard, force_world, torque_world
         )
         tau = self._tau
         tau[:] = out.tau_nm
-        self.safety.saturate_torque(tau, t)
-        self.controller.commit(tau)
+        safety.saturate_torque(tau, t)
+        controller.commit(tau)
         sim.set_torque(tau)
         sim.set_hand_force(self._zero3 if hand_force_world_n is None else hand_force_world_n)
         sim.step()
-        self._s_m = out.s_m
+        s_m = self._s_m = out.s_m
+        # Positional, in field order (time, s, ṡ, s_ref, ṡ_ref, F, drawer, error, off-axis,
+        # rotation, limits): keywords cost a fifth of the construction.
         return StationState(
-            time_s=t,
-            s_m=out.s_m,
-            sd_m_s=out.sd_m_s,
-            s_ref_m=s_ref,
-            sd_ref_m_s=sd_ref,
-            force_n=f_axis,
-            drawer_m=sim.drawer_position_m,
-            error_m=out.error_m,
-            off_axis_m=out.off_axis_error_m,
-            rotation_error_rad=out.rotation_error_rad,
-            limits_active=self.safety.monitor.any_active(),
+            t, s_m, out.sd_m_s, s_ref, sd_ref, f_axis, sim.drawer_position_m, out.error_m,
+            out.off_axis_error_m, out.rotation_error_rad, safety.monitor.any_active(),
         )
 
     def _admittance_step(self, f_axis_n: float) -> tuple[float, float]:

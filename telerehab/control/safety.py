@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import logging
+import math
+import operator
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +33,18 @@ class Limit(IntEnum):
     def label(self) -> str:
         """The limit's name as used in reports and logs."""
         return self.name.lower()
+
+
+# The members as module constants: an enum member's attribute lookup costs ~0.1 µs, and the
+# control tick names seven of them.
+_SPEED: Final = Limit.SPEED
+_ACCELERATION: Final = Limit.ACCELERATION
+_WORKSPACE: Final = Limit.WORKSPACE
+_FORCE: Final = Limit.FORCE
+_JOINT_POSITION: Final = Limit.JOINT_POSITION
+_JOINT_VELOCITY: Final = Limit.JOINT_VELOCITY
+_TORQUE: Final = Limit.TORQUE
+_lt, _gt = operator.lt, operator.gt
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,6 +153,12 @@ class SafetyLayer:
         self.q_lo = joint_lower_rad + cfg.joint_margin_rad
         self.q_hi = joint_upper_rad - cfg.joint_margin_rad
         self.qd_max = joint_speed_rad_s * cfg.joint_velocity_scale
+        # The same limits as lists of floats, for the per-tick checks: comparing seven Python
+        # floats is several times cheaper than the numpy comparisons and reductions, and exact.
+        self._q_lo_list: list[float] = self.q_lo.tolist()
+        self._q_hi_list: list[float] = self.q_hi.tolist()
+        self._qd_max_list: list[float] = self.qd_max.tolist()
+        self._torque_limit_list: list[float] = self.torque_limit_nm.tolist()
 
     def limit_reference(
         self, s_m: float, s_d_m: float, sd_d_m_s: float, sdd_d_m_s2: float, f_axis_n: float,
@@ -160,11 +181,12 @@ class SafetyLayer:
         """
         cfg = self.cfg
         mon = self.monitor
-        speed_hit = abs(sd_d_m_s) > cfg.max_speed_m_s
+        v_max = cfg.max_speed_m_s
+        speed_hit = abs(sd_d_m_s) > v_max
         if speed_hit:
-            sd_d_m_s = float(np.clip(sd_d_m_s, -cfg.max_speed_m_s, cfg.max_speed_m_s))
+            sd_d_m_s = min(max(sd_d_m_s, -v_max), v_max)  # clip to [−v_max, v_max]
             sdd_d_m_s2 = 0.0
-        mon.update(Limit.SPEED, speed_hit, time_s)
+        mon.update(_SPEED, speed_hit, time_s)
         # Acceleration: the reference speed may change by at most a_max·dt per tick.
         dv_max = cfg.max_accel_m_s2 * self.dt_s
         dv = sd_d_m_s - self._sd_prev
@@ -172,38 +194,45 @@ class SafetyLayer:
         if accel_hit:
             sd_d_m_s = self._sd_prev + (dv_max if dv > 0.0 else -dv_max)
             sdd_d_m_s2 = (sd_d_m_s - self._sd_prev) / self.dt_s
-        mon.update(Limit.ACCELERATION, accel_hit, time_s)
+        mon.update(_ACCELERATION, accel_hit, time_s)
 
         if integrate:
             s_d_m += sd_d_m_s * self.dt_s
         # Braking towards the soft limits: |ṡ_d| ≤ √(2·a·d) + v_contact, d the distance left.
+        s_min, s_max = self.s_min_m, self.s_max_m
         if sd_d_m_s > 0.0:
-            d_left = max(self.s_max_m - s_d_m, 0.0)
+            d_left = max(s_max - s_d_m, 0.0)
         else:
-            d_left = max(s_d_m - self.s_min_m, 0.0)
-        v_cap = float(np.sqrt(2.0 * cfg.approach_accel_m_s2 * d_left)) + cfg.contact_speed_m_s
-        ws_hit = s_d_m < self.s_min_m or s_d_m > self.s_max_m or abs(sd_d_m_s) > v_cap
-        if abs(sd_d_m_s) > v_cap:
-            sd_d_m_s = float(np.sign(sd_d_m_s)) * v_cap
+            d_left = max(s_d_m - s_min, 0.0)
+        v_cap = math.sqrt(2.0 * cfg.approach_accel_m_s2 * d_left) + cfg.contact_speed_m_s
+        outside = s_d_m < s_min or s_d_m > s_max
+        too_fast = abs(sd_d_m_s) > v_cap
+        ws_hit = outside or too_fast
+        if too_fast:
+            # sign(ṡ_d)·v_cap (ṡ_d ≠ 0 here, as |ṡ_d| > v_cap ≥ 0)
+            sd_d_m_s = v_cap if sd_d_m_s > 0.0 else -v_cap
             sdd_d_m_s2 = 0.0
-        if s_d_m < self.s_min_m or s_d_m > self.s_max_m:
-            s_d_m = min(max(s_d_m, self.s_min_m), self.s_max_m)
+        if outside:
+            s_d_m = min(max(s_d_m, s_min), s_max)
             sd_d_m_s = 0.0
             sdd_d_m_s2 = 0.0
-        mon.update(Limit.WORKSPACE, ws_hit, time_s)
+        mon.update(_WORKSPACE, ws_hit, time_s)
 
         offset = s_d_m - s_m
         # Force limit: the reference may not run ahead of the grip by more than the spring
         # allows, nor keep moving into a measured force that is already at the limit.
         pushing = f_axis_n * sd_d_m_s < 0.0 and abs(f_axis_n) > 0.8 * cfg.max_force_n
-        force_hit = abs(offset) > self.max_offset_m or pushing
+        max_offset = self.max_offset_m
+        too_far = abs(offset) > max_offset
+        force_hit = too_far or pushing
         if force_hit:
-            if abs(offset) > self.max_offset_m:
-                s_d_m = s_m + float(np.sign(offset)) * self.max_offset_m
+            if too_far:
+                # s + sign(offset)·max_offset (offset ≠ 0 here)
+                s_d_m = s_m + (max_offset if offset > 0.0 else -max_offset)
             if pushing or offset * sd_d_m_s > 0.0:
                 sd_d_m_s = 0.0
                 sdd_d_m_s2 = 0.0
-        mon.update(Limit.FORCE, force_hit, time_s)
+        mon.update(_FORCE, force_hit, time_s)
         self._sd_prev = sd_d_m_s
         return s_d_m, sd_d_m_s, sdd_d_m_s2
 
@@ -220,27 +249,30 @@ class SafetyLayer:
             out: joint acceleration command (7,) [rad/s²], modified in place.
             time_s: for the log.
         """
-        q_lo, q_hi = self.q_lo, self.q_hi
-        pos_hit = bool((q < q_lo).any() or (q > q_hi).any())
+        # The checks in plain floats (exactly the array comparisons, and cheaper on 7 values);
+        # the walls and the brake below are evaluated only when a limit is crossed.
+        q_list = q.tolist()
+        pos_hit = any(map(_lt, q_list, self._q_lo_list)) or any(map(_gt, q_list, self._q_hi_list))
         if pos_hit:
+            q_lo, q_hi = self.q_lo, self.q_hi
             # A stiff, damped virtual wall at the margin (400 rad/s² per rad, ζ = 1).
             below = q < q_lo
             above = q > q_hi
             out += np.where(below, 400.0 * (q_lo - q) - 40.0 * np.minimum(qd, 0.0), 0.0)
             out += np.where(above, 400.0 * (q_hi - q) - 40.0 * np.maximum(qd, 0.0), 0.0)
-        self.monitor.update(Limit.JOINT_POSITION, pos_hit, time_s)
-        vel_hit = bool((np.abs(qd) > self.qd_max).any())
+        self.monitor.update(_JOINT_POSITION, pos_hit, time_s)
+        vel_hit = any(map(_gt, map(abs, qd.tolist()), self._qd_max_list))  # any |q̇_i| > q̇_max,i
         if vel_hit:
             excess = np.maximum(np.abs(qd) - self.qd_max, 0.0)
             out -= 100.0 * np.sign(qd) * excess
-        self.monitor.update(Limit.JOINT_VELOCITY, vel_hit, time_s)
+        self.monitor.update(_JOINT_VELOCITY, vel_hit, time_s)
 
     def saturate_torque(self, tau: F64, time_s: float) -> bool:
         """Clip joint torques to the limits in place; returns whether any was clipped."""
-        hit = bool((np.abs(tau) > self.torque_limit_nm).any())
+        hit = any(map(_gt, map(abs, tau.tolist()), self._torque_limit_list))  # any |τ_i| > τ_max,i
         if hit:
             np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm, out=tau)
-        self.monitor.update(Limit.TORQUE, hit, time_s)
+        self.monitor.update(_TORQUE, hit, time_s)
         return hit
 
 

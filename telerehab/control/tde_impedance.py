@@ -14,6 +14,7 @@ TDE cancels every external force, so compliance to F_e exists only where F_e is 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -105,11 +106,34 @@ class TDEImpedanceController:
         self._alpha = cfg.tde.filter_alpha
         self._axis = np.array(task.axis_world, dtype=float)
         self._origin = np.array(task.origin_world_m, dtype=float)
+        # The task line as Python floats: the per-tick 3-vector algebra is cheaper in floats.
+        self._axis_xyz = tuple(self._axis.tolist())
+        self._origin_xyz = tuple(self._origin.tolist())
         self._rot_ref_t = np.array(task.rotation_ref_world, dtype=float).T.copy()
         self._eye6 = np.eye(6) * _DLS_DAMPING
+        # Per-tick buffers (the hot path allocates nothing). Vectors that enter the same
+        # product are rows of one matrix, so that one numpy call serves several of them:
+        #   rows = [q_home − q; q̇; J (6 rows); q̈₀], (9, 7)
+        #   q̈₀ = [k_p,n, −k_v,n] · rows[0:2]                        (posture pull)
+        #   rows[1:9] Jᵀ = [(J q̇)ᵀ; J Jᵀ; (J q̈₀)ᵀ], (8, 6)
+        #   u = [y; 1] · rows[2:9] = Jᵀ y + q̈₀, (7,)
+        # The q̇ row holds the previous tick's q̇ until it is refreshed (for q̈ by difference).
+        self._rows = np.zeros((9, 7))
+        self._home_err, self._qd_prev = self._rows[0], self._rows[1]
+        self._jac_rows, self._qdd0 = self._rows[2:8], self._rows[8]
+        self._null_gains = np.array([self._kp_null, -self._kv_null])
+        self._products = np.zeros((8, 6))
+        self._jjt = self._products[1:7]
+        self._y1 = np.zeros(7)  # [y; 1]
+        self._y1[6] = 1.0
+        self._y = self._y1[:6]
         self._acc = np.zeros(6)
-        self._jjt = np.zeros((6, 6))
-        self._y = np.zeros(6)
+        self._u = np.zeros(7)
+        self._filt_in = np.zeros((2, 7))  # [q̈(t−L) by backward difference; τ(t−L)]
+        self._qdd_meas, self._tau_prev = self._filt_in[0], self._filt_in[1]
+        self._filt = np.zeros((2, 7))  # low-passed [q̈(t−L); τ(t−L)]
+        self._qdd_f, self._tau_f = self._filt[0], self._filt[1]
+        self._filt_step = np.zeros((2, 7))
         self.out = ControlOutput(tau_nm=np.zeros(7))
         self.tde_enabled = cfg.tde.enabled
         self.reset(self.q_home, np.zeros(7))
@@ -120,10 +144,10 @@ class TDEImpedanceController:
         With the reference starting at the current grip pose this makes the first torque the
         gravity torque: no jump at the first tick.
         """
-        self._tau_prev = self.dyn.gravity(np.asarray(q, dtype=float)).copy()
-        self._tau_f = self._tau_prev.copy()
-        self._qdd_f = np.zeros(7)
-        self._qd_prev = np.array(qd, dtype=float)
+        self._tau_prev[:] = self.dyn.gravity(np.asarray(q, dtype=float))
+        self._tau_f[:] = self._tau_prev
+        self._qdd_f[:] = 0.0
+        self._qd_prev[:] = qd
         self.out.acc_axis_m_s2 = 0.0
 
     def commit(self, tau_applied_nm: F64) -> None:
@@ -159,56 +183,75 @@ class TDEImpedanceController:
         Returns:
             The controller's output (torques before saturation and the task-space errors).
         """
-        kin = self.dyn.kinematics(q, qd)
-        jac = kin.J_world_grip
-        a = self._axis
-        v6 = jac @ qd
-        v_lin = v6[:3]
-        e_p = kin.position_world_m - self._origin
-        s = float(a @ e_p)
-        sd = float(a @ v_lin)
-        e_s = s - s_d_m
-        e_perp = e_p - s * a
-        v_perp = v_lin - sd * a
-        acc_s = sdd_d_m_s2 + (-self._bd * (sd - sd_d_m_s) - self._kd * e_s + f_axis_n) / self._md
-        rot_err = pin.log3(kin.rotation_world @ self._rot_ref_t)
-        acc = self._acc
-        acc[:3] = acc_s * a - self._kv_perp * v_perp - self._kp_perp * e_perp
-        acc[3:] = -self._kv_rot * v6[3:] - self._kp_rot * rot_err
-        acc -= kin.Jdot_qd_world
-        # Null-space posture pull q̈₀ and the safety layer's joint guard.
-        qdd0 = -self._kp_null * (q - self.q_home) - self._kv_null * qd
+        pos, rot, jac, drift = self.dyn.grip_state(q, qd)
+        # q̈(t−L) by backward difference, (q̇ − q̇_prev)/dt; then q̇ becomes q̇_prev.
+        np.subtract(qd, self._qd_prev, out=self._qdd_meas)
+        self._qdd_meas /= self.dt_s
+        self._qd_prev[:] = qd
+        # Null-space posture pull plus the safety layer's joint guard:
+        # q̈₀ = k_p,n (q_home − q) − k_v,n q̇ + q̈_guard
+        rows = self._rows
+        np.subtract(self.q_home, q, out=self._home_err)
+        qdd0 = np.matmul(self._null_gains, rows[:2], out=self._qdd0)
         if guard_accel is not None:
             qdd0 += guard_accel
-        acc -= jac @ qdd0
+        # [v; ω] = J q̇, J Jᵀ and J q̈₀ in one product, rows[1:9] Jᵀ (layout in __init__).
+        self._jac_rows[:] = jac
+        products = np.matmul(rows[1:], jac.T, out=self._products)
+        vx, vy, vz, wx, wy, wz = products[0].tolist()
+        j0, j1, j2, j3, j4, j5 = products[7].tolist()
+        d0, d1, d2, d3, d4, d5 = drift.tolist()  # J̇q̇
+        rx, ry, rz = pin.log3(rot @ self._rot_ref_t).tolist()  # log(R R_refᵀ)
+        # The task-line algebra on 3-vectors, in floats (a: axis, o: origin, p: grip).
+        ax, ay, az = self._axis_xyz
+        ox, oy, oz = self._origin_xyz
+        px, py, pz = pos.tolist()
+        ex, ey, ez = px - ox, py - oy, pz - oz  # e_p = p − o
+        s = ax * ex + ay * ey + az * ez  # s = a·e_p
+        sd = ax * vx + ay * vy + az * vz  # ṡ = a·v
+        e_s = s - s_d_m
+        epx, epy, epz = ex - s * ax, ey - s * ay, ez - s * az  # e_⊥ = e_p − s a
+        vpx, vpy, vpz = vx - sd * ax, vy - sd * ay, vz - sd * az  # v_⊥ = v − ṡ a
+        acc_s = sdd_d_m_s2 + (-self._bd * (sd - sd_d_m_s) - self._kd * e_s + f_axis_n) / self._md
+        kvp, kpp, kvr, kpr = self._kv_perp, self._kp_perp, self._kv_rot, self._kp_rot
+        # ẍ_cmd − J̇q̇ − J q̈₀, with ẍ_cmd = [ẍ_a a − k_v,⊥ v_⊥ − k_p,⊥ e_⊥; −k_v,r ω − k_p,r r]
+        acc = self._acc
+        acc[:] = (
+            acc_s * ax - kvp * vpx - kpp * epx - d0 - j0,
+            acc_s * ay - kvp * vpy - kpp * epy - d1 - j1,
+            acc_s * az - kvp * vpz - kpp * epz - d2 - j2,
+            -kvr * wx - kpr * rx - d3 - j3,
+            -kvr * wy - kpr * ry - d4 - j4,
+            -kvr * wz - kpr * rz - d5 - j5,
+        )
         # (J Jᵀ + λ²I) y = acc by an in-place Cholesky (MuJoCo's C routine: no allocation).
         jjt = self._jjt
-        np.matmul(jac, jac.T, out=jjt)
         jjt += self._eye6
         mujoco.mju_cholFactor(jjt, 0.0)
         mujoco.mju_cholSolve(self._y, jjt, acc)
-        u = qdd0 + jac.T @ self._y
-        # q̈(t−L) by backward difference, low-passed together with τ(t−L).
-        qdd_meas = (qd - self._qd_prev) / self.dt_s
-        self._qd_prev[:] = qd
-        al = self._alpha
-        self._qdd_f += al * (qdd_meas - self._qdd_f)
-        self._tau_f += al * (self._tau_prev - self._tau_f)
+        u = np.matmul(self._y1, rows[2:], out=self._u)  # u = Jᵀ y + q̈₀
+        # Low-pass q̈(t−L) and τ(t−L) together: [q̈_f; τ_f] += α ([q̈(t−L); τ(t−L)] − [q̈_f; τ_f])
+        step = np.subtract(self._filt_in, self._filt, out=self._filt_step)
+        step *= self._alpha
+        self._filt += step
         out = self.out
+        tau = out.tau_nm
         if self.tde_enabled:
-            # τ = M̄u + Ĥ,  Ĥ = τ(t−L) − M̄ q̈(t−L)
-            out.tau_nm[:] = self.mbar * (u - self._qdd_f) + self._tau_f
+            # τ = M̄u + Ĥ,  Ĥ = τ(t−L) − M̄ q̈(t−L), i.e. τ = M̄ (u − q̈_f) + τ_f
+            np.subtract(u, self._qdd_f, out=tau)
+            tau *= self.mbar
+            tau += self._tau_f
         else:
-            tau = self.dyn.mass_matrix(q) @ u + self.dyn.nonlinear_effects(q, qd)
+            tau_model = self.dyn.mass_matrix(q) @ u + self.dyn.nonlinear_effects(q, qd)
             if force_world_n is not None:
-                tau -= jac[:3].T @ force_world_n
+                tau_model -= jac[:3].T @ force_world_n
             if torque_world_nm is not None:
-                tau -= jac[3:].T @ torque_world_nm
-            out.tau_nm[:] = tau
+                tau_model -= jac[3:].T @ torque_world_nm
+            tau[:] = tau_model
         out.s_m = s
         out.sd_m_s = sd
         out.error_m = e_s
-        out.off_axis_error_m = float(np.sqrt(e_perp @ e_perp))
-        out.rotation_error_rad = float(np.sqrt(rot_err @ rot_err))
+        out.off_axis_error_m = math.sqrt(epx * epx + epy * epy + epz * epz)  # |e_⊥|
+        out.rotation_error_rad = math.sqrt(rx * rx + ry * ry + rz * rz)  # |r|
         out.acc_axis_m_s2 = acc_s
         return out

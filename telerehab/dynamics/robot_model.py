@@ -142,13 +142,26 @@ class RobotDynamics:
             q: joint positions, shape (7,) [rad].
             qd: joint velocities, shape (7,) [rad/s].
         """
-        m, d = self.model, self.data
+        return Kinematics(*self.grip_state(q, qd))
+
+    def grip_state(self, q: F64, qd: F64) -> tuple[F64, F64, F64, F64]:
+        """What `kinematics` returns, as a plain tuple (the control loop's cheaper form).
+
+        Args:
+            q: joint positions, shape (7,) [rad].
+            qd: joint velocities, shape (7,) [rad/s].
+
+        Returns:
+            (position_world_m (3,), rotation_world (3, 3), J_world_grip (6, 7),
+            Jdot_qd_world (6,)), as in `Kinematics`.
+        """
+        m, d, frame = self.model, self.data, self.frame_id
         pin.forwardKinematics(m, d, q, qd, self._zero)
         pin.computeJointJacobians(m, d)
-        placement = pin.updateFramePlacement(m, d, self.frame_id)
-        jac = pin.getFrameJacobian(m, d, self.frame_id, self._ref)
-        drift = pin.getFrameClassicalAcceleration(m, d, self.frame_id, self._ref).vector
-        return Kinematics(placement.translation, placement.rotation, jac, drift)
+        placement = pin.updateFramePlacement(m, d, frame)
+        jac: F64 = pin.getFrameJacobian(m, d, frame, self._ref)
+        drift: F64 = pin.getFrameClassicalAcceleration(m, d, frame, self._ref).vector
+        return placement.translation, placement.rotation, jac, drift
 
     def mass_matrix(self, q: F64) -> F64:
         """Joint-space inertia M(q) including armature, shape (7, 7) [kg·m²]."""

@@ -62,6 +62,8 @@ class RehabSim:
         self.grip_site = m.site("grip").id
         self._force_adr = int(m.sensor_adr[m.sensor("wrist_force").id])
         self._torque_adr = int(m.sensor_adr[m.sensor("wrist_torque").id])
+        if self._torque_adr != self._force_adr + 3:
+            raise SceneError("sensor 'wrist_torque' must follow 'wrist_force' in sensordata")
         self.has_drawer = cfg.sim.scene == "rehab_drawer"
         self.patient_force_n = 0.0
         self.hand_force_world_n = np.zeros(3)
@@ -86,6 +88,24 @@ class RehabSim:
             self.opening_axis_world = np.array([-1.0, 0.0, 0.0])
             self.drawer_travel_m = 0.0
         self._gravity = m.opt.gravity.copy()
+        # Views into MjData's buffers, taken once (they live as long as ``data``): per tick,
+        # attribute lookups and slicing would cost more than the arithmetic itself.
+        d = self.data
+        self._q_view: F64 = d.qpos[self._q_slice]
+        self._qd_view: F64 = d.qvel[self._v_slice]
+        self._qpos_view: F64 = d.qpos
+        self._qvel_view: F64 = d.qvel
+        self._ctrl_view: F64 = d.ctrl[:7]
+        self._ee_xfrc_view: F64 = d.xfrc_applied[self.ee_body, :3]
+        if self.has_drawer:
+            self._drawer_xfrc_view: F64 = d.xfrc_applied[self.drawer_body, :3]
+        # [force; torque] of the wrist sensor and its site's orientation, (2, 3) and (3, 3).
+        fa = self._force_adr
+        self._wrench_sensor_view: F64 = d.sensordata[fa : fa + 6].reshape(2, 3)
+        self._ft_rot_t_view: F64 = d.site_xmat[self.ft_site].reshape(3, 3).T
+        # −[m_ee g; 0], the payload compensation of the reading, (2, 3) [N; N·m].
+        self._minus_weight = np.vstack([-self.ee_mass_kg * self._gravity, np.zeros(3)])
+        self._axis_xyz = tuple(float(c) for c in self.opening_axis_world)
         self.reset()
 
     def reset(self) -> None:
@@ -105,7 +125,7 @@ class RehabSim:
     # ----------------------------------------------------------------------------- inputs
     def set_torque(self, tau_nm: F64) -> None:
         """Joint torques for the next step, shape (7,), in [N·m] (already saturated)."""
-        self.data.ctrl[:7] = tau_nm
+        self._ctrl_view[:] = tau_nm
 
     def set_hand_force(self, force_world_n: F64) -> None:
         """The therapist's hand force on the end-effector handle, world frame, shape (3,) [N]."""
@@ -113,17 +133,19 @@ class RehabSim:
 
     def step(self) -> None:
         """Advance one timestep with the patient's spring force computed at the current state."""
-        d = self.data
-        d.xfrc_applied[self.ee_body, :3] = self.hand_force_world_n
+        self._ee_xfrc_view[:] = self.hand_force_world_n
         if self.has_drawer:
             p = self.cfg.patient
             if p.enabled:
-                x = float(d.qpos[self.drawer_qpos_adr])
+                x = self._qpos_view.item(self.drawer_qpos_adr)
                 self.patient_force_n = p.stiffness_n_m * (p.rest_position_m - x) + p.active_effort_n
             else:
                 self.patient_force_n = 0.0
-            d.xfrc_applied[self.drawer_body, :3] = self.patient_force_n * self.opening_axis_world
-        mujoco.mj_step(self.model, d)
+            # f_patient · a_open, as three floats (cheaper than a numpy product on a 3-vector).
+            f = self.patient_force_n
+            ax, ay, az = self._axis_xyz
+            self._drawer_xfrc_view[:] = (f * ax, f * ay, f * az)
+        mujoco.mj_step(self.model, self.data)
 
     # ----------------------------------------------------------------------------- outputs
     @property
@@ -134,24 +156,22 @@ class RehabSim:
     @property
     def q_rad(self) -> F64:
         """Joint positions, shape (7,) [rad] (a view: copy before keeping)."""
-        q: F64 = self.data.qpos[self._q_slice]
-        return q
+        return self._q_view
 
     @property
     def qd_rad_s(self) -> F64:
         """Joint velocities, shape (7,) [rad/s] (a view: copy before keeping)."""
-        qd: F64 = self.data.qvel[self._v_slice]
-        return qd
+        return self._qd_view
 
     @property
     def drawer_position_m(self) -> float:
         """Drawer opening in [m] (0 closed)."""
-        return float(self.data.qpos[self.drawer_qpos_adr]) if self.has_drawer else 0.0
+        return self._qpos_view.item(self.drawer_qpos_adr) if self.has_drawer else 0.0
 
     @property
     def drawer_velocity_m_s(self) -> float:
         """Drawer opening speed in [m/s]."""
-        return float(self.data.qvel[self.drawer_dof_adr]) if self.has_drawer else 0.0
+        return self._qvel_view.item(self.drawer_dof_adr) if self.has_drawer else 0.0
 
     @property
     def grip_position_world_m(self) -> F64:
@@ -159,24 +179,26 @@ class RehabSim:
         pos: F64 = self.data.site_xpos[self.grip_site]
         return pos
 
-    def wrist_wrench_world(self) -> tuple[F64, F64]:
+    def wrist_wrench_world(self, out: F64 | None = None) -> tuple[F64, F64]:
         """External force and torque on the end-effector as the wrist sensor measures them.
 
         The reading is rotated to the world and the end-effector's own weight is removed (the
         payload compensation a real F/T sensor is set up with); the end-effector's inertial
         reaction stays in, as on a real sensor.
 
+        Args:
+            out: optional (2, 3) buffer to write [force; torque] into (no allocation); the
+                returned arrays are then views of its rows.
+
         Returns:
             (force_world_n (3,), torque_world_nm (3,)): what the environment (hand, drawer) applies
             to the end-effector, in the world frame.
         """
-        d = self.data
-        rot = d.site_xmat[self.ft_site].reshape(3, 3)
-        f_sensor = d.sensordata[self._force_adr : self._force_adr + 3]
-        t_sensor = d.sensordata[self._torque_adr : self._torque_adr + 3]
-        force = -(rot @ f_sensor) - self.ee_mass_kg * self._gravity
-        torque = -(rot @ t_sensor)
-        return force, torque
+        w = np.empty((2, 3)) if out is None else out
+        # [f; t]_world = −[R f_s; R t_s] − [m_ee g; 0]: rows of [f_s; t_s] Rᵀ, in two calls.
+        np.matmul(self._wrench_sensor_view, self._ft_rot_t_view, out=w)
+        np.subtract(self._minus_weight, w, out=w)
+        return w[0], w[1]
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when there were none)."""
