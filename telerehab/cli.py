@@ -79,6 +79,59 @@ def _cmd_config_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_data(args: argparse.Namespace) -> int:
+    from telerehab.data import Dataset, commands
+
+    if args.data_command == "bench":
+        from telerehab.data.bench import run_recorder_bench
+
+        result = run_recorder_bench(rows=args.rows, paced=args.paced)
+        for key, value in result.items():
+            print(f"{key}: {value}")
+        print(json.dumps(result, sort_keys=True))
+        return 0
+    recover = args.data_command != "check" or args.repair
+    dataset = Dataset.open(args.dataset, recover=recover)
+    for repair in dataset.repairs:
+        print(f"telerehab: {args.dataset}: {repair}", file=sys.stderr)
+    ok = True
+    if args.data_command == "ls":
+        lines, ok = commands.ls_lines(dataset)
+    elif args.data_command == "show":
+        lines = commands.show_lines(dataset, args.episode)
+    elif args.data_command == "check":
+        lines, ok = commands.check_lines(dataset)
+    else:
+        lines = commands.export_lines(dataset, args.episode, Path(args.csv))
+    for line in lines:
+        print(line)
+    return 0 if ok else 2
+
+
+def _add_data_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``telerehab data ls|show|check|export|bench``."""
+    data = sub.add_parser("data", help="recorded datasets: list, show, check, export episodes")
+    data_sub = data.add_subparsers(dest="data_command", required=True)
+    ls = data_sub.add_parser("ls", help="one line per episode")
+    ls.add_argument("dataset")
+    show = data_sub.add_parser("show", help="an episode's metadata and per-column min/mean/max")
+    show.add_argument("dataset")
+    show.add_argument("episode")
+    check = data_sub.add_parser("check", help="verify every file (exit 2: one line per problem)")
+    check.add_argument("dataset")
+    check.add_argument("--repair", action="store_true",
+                       help="first recover dead recordings and rewrite a stale index")
+    export = data_sub.add_parser("export", help="episodes to CSV")
+    export.add_argument("dataset")
+    export.add_argument("episode", nargs="?", default=None,
+                        help="the episode (default: every loadable one, into the folder --csv)")
+    export.add_argument("--csv", required=True, help="CSV file (one episode) or folder (all)")
+    bench = data_sub.add_parser("bench", help="time append_row and the chunk flushes")
+    bench.add_argument("--rows", type=int, default=20_000, help="rows of 20 columns to record")
+    bench.add_argument("--paced", action="store_true", help="one row per 1 ms (a 1 kHz loop)")
+    data.set_defaults(func=_cmd_data)
+
+
 def _add_link_options(parser: argparse.ArgumentParser, *, both: bool = False) -> None:
     """The options that override a side's config for one run."""
     where = "both directions" if both else "this side's outgoing direction"
@@ -234,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--side", choices=["slave", "master"], default=None,
                        help="which side's file (default: guessed from its sections)")
     check.set_defaults(func=_cmd_config_check)
+    _add_data_parser(sub)
     return parser
 
 
