@@ -8,12 +8,19 @@ plain ``zenoh`` sessions; the link pair goes through the project's link: ``encod
 :class:`~telerehab.link.receiver.LinkReceiver` that decodes and checks every message on each side.
 
 Both pairs use the same Zenoh settings (peer mode, one ``tcp/127.0.0.1`` endpoint, multicast
-scouting off, express publishers, BLOCK congestion control, the same key expressions) and the
-same receive pattern: a FIFO channel read with a blocking ``recv()`` on the main thread, which
-was faster here than a callback relaying through a queue, and much faster than polling on a
-two-core host. ``ZenohSubscription`` has no blocking receive (its ``wait`` sleeps 200 µs between
-polls), so the link side uses :class:`_BlockingZenohTransport`, a stand-in for that missing
-method.
+scouting off, express publishers, BLOCK congestion control, FIFO subscriber channels, the same
+key expressions), the same threads (here: the main thread, a stdout reader and a watchdog; in
+the child: the main thread and a stdin reader; all but the main threads asleep in blocking
+calls) and the same receive pattern: a blocking ``recv()`` on the FIFO channel from the main
+thread (for the link,
+:meth:`~telerehab.link.zenoh_transport.ZenohSubscription.recv_blocking`), which was faster here
+than a callback relaying through a queue, and much faster than polling on a two-core host.
+
+The difference between the two medians is the link's Python work (encode, the endpoint,
+decode and checks on both sides, building the feedback). Measured inside both processes on a
+two-core VM, that work takes two to three times as long per round trip as in a hot loop: it
+runs right after each wake-up, on caches and branch predictors churned by the other process's
+interpreter, Zenoh's threads and the kernel, so the ratio depends on how busy the host is.
 """
 
 import argparse
@@ -85,6 +92,7 @@ _READY: Final = "ready"
 _MATCHED: Final = "matched"
 _DONE: Final = "done"
 _MATCH_POLL_S: Final = 0.002
+_STDIN_CHUNK_BYTES: Final = 4096
 
 
 class _StopRequested(Exception):
@@ -166,51 +174,6 @@ class PingPongRun:
     def stats(self) -> RttStats:
         """The round-trip-time figures of this run."""
         return RttStats.from_rtt_ns(self.rtt_ns, self.payload_bytes)
-
-
-class _BlockingZenohSubscription(ZenohSubscription):
-    """A :class:`ZenohSubscription` that can also block, without polling, for one payload."""
-
-    def recv(self) -> bytes:
-        """Block until one payload arrives and take it.
-
-        Call it from one thread only; it is woken (with ``zenoh.ZError``) by closing the
-        session, not by :meth:`close`.
-
-        Returns:
-            The payload.
-
-        Raises:
-            zenoh.ZError: if the session was closed while waiting.
-        """
-        return self._subscriber.recv().payload.to_bytes()
-
-
-class _BlockingZenohTransport(ZenohTransport):
-    """A :class:`ZenohTransport` whose subscriptions have a blocking :meth:`recv`.
-
-    A stand-in for a blocking receive on ``ZenohSubscription`` itself; its subscriptions
-    always use a FIFO channel (the receive pattern the raw baseline uses).
-    """
-
-    def subscribe(self, key: str) -> _BlockingZenohSubscription:
-        """See :meth:`ZenohTransport.subscribe`; always a FIFO channel."""
-        self._check_open()
-        capacity = self.config.subscription_capacity
-        try:
-            subscriber = self._session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
-        except zenoh.ZError as exc:
-            raise TransportError(f"cannot declare a subscriber on {key!r}: {exc}") from exc
-        subscription = _BlockingZenohSubscription(subscriber, key, capacity)
-        self._subscriptions.append(subscription)
-        return subscription
-
-    def interrupt(self) -> None:
-        """Close the Zenoh session from another thread, waking a blocked :meth:`recv`.
-
-        :meth:`close` must still be called afterwards, from the thread that owns the transport.
-        """
-        self._session.close()  # type: ignore[no-untyped-call]  # untyped in stub
 
 
 @dataclass(slots=True)
@@ -621,7 +584,7 @@ def ping_pong_link(
     try:
         child.expect(_READY, START_TIMEOUT_S)
         config = ZenohConfig("peer", (), (_endpoint(port),), subscriber_channel="fifo")
-        with _BlockingZenohTransport(config) as transport:
+        with ZenohTransport(config) as transport:
             endpoint = LinkEndpoint(
                 transport,
                 session_id,
@@ -658,17 +621,16 @@ def ping_pong_link(
     )
 
 
-def _blocking(subscription: Subscription) -> _BlockingZenohSubscription:
-    if not isinstance(subscription, _BlockingZenohSubscription):
-        raise TransportError(
-            f"expected a subscription of _BlockingZenohTransport, got {type(subscription)}"
-        )
+def _blocking(subscription: Subscription) -> ZenohSubscription:
+    """The subscription as a :class:`ZenohSubscription`, the kind with a blocking receive."""
+    if not isinstance(subscription, ZenohSubscription):
+        raise TransportError(f"expected a ZenohSubscription, got {type(subscription)}")
     return subscription
 
 
 def _link_ping_loop(
     endpoint: LinkEndpoint,
-    subscription: _BlockingZenohSubscription,
+    subscription: ZenohSubscription,
     receiver: LinkReceiver[FeedbackMsg],
     session_id: str,
     n_total: int,
@@ -684,6 +646,7 @@ def _link_ping_loop(
     clock = time.perf_counter_ns
     monotonic = time.monotonic
     wall_clock = time.time_ns
+    recv = subscription.recv_blocking
     payload_bytes = reply_bytes = -1
     try:
         for i in range(n_total):
@@ -694,7 +657,7 @@ def _link_ping_loop(
             now_s = monotonic()
             sent = endpoint.send(payload, now_s)
             endpoint.tick(now_s)
-            reply = subscription.recv()
+            reply = recv()
             feedback = receiver.receive(reply, wall_time_ns=wall_clock())
             t1_ns = clock()
             watchdog.beat()
@@ -717,7 +680,9 @@ def _link_ping_loop(
                 )
             if i >= warmup:
                 rtt_ns[i - warmup] = t1_ns - t0_ns
-    except zenoh.ZError as exc:
+    except TransportError as exc:
+        if watchdog.reason is None:
+            raise  # not woken by the watchdog: a check above failed
         raise _interrupted(watchdog, exc) from exc
     return rtt_ns, payload_bytes, reply_bytes
 
@@ -861,7 +826,7 @@ def _echo_raw(port: int, session_id: str, counts: _EchoCounts) -> None:
 def _echo_link(port: int, session_id: str, counts: _EchoCounts) -> None:
     """Answer every accepted command with a feedback message, as a slave would, at once."""
     config = ZenohConfig("peer", (_endpoint(port),), (), subscriber_channel="fifo")
-    with _BlockingZenohTransport(config) as transport:
+    with ZenohTransport(config) as transport:
         endpoint = LinkEndpoint(
             transport,
             session_id,
@@ -877,9 +842,10 @@ def _echo_link(port: int, session_id: str, counts: _EchoCounts) -> None:
             print(_MATCHED, flush=True)
             wall_clock = time.time_ns
             monotonic = time.monotonic
+            recv = subscription.recv_blocking
             seq = SEQ_START
             while True:
-                command = receiver.receive(subscription.recv(), wall_time_ns=wall_clock())
+                command = receiver.receive(recv(), wall_time_ns=wall_clock())
                 if command is None:
                     continue  # counted by the receiver; the master will time out
                 feedback = FeedbackMsg(
@@ -915,8 +881,14 @@ def _raise_stop(signum: int, frame: FrameType | None) -> None:
 
 
 def _signal_stop_at_end_of_stdin() -> None:
-    """Read stdin to its end (the parent closes it), then send ourselves SIGTERM."""
-    sys.stdin.buffer.read()
+    """Read stdin to its end (the parent closes it), then send ourselves SIGTERM.
+
+    Reads the file descriptor, not ``sys.stdin.buffer``: a daemon thread still blocked inside
+    the buffered reader when the interpreter exits holds its lock and aborts the shutdown.
+    """
+    fd = sys.stdin.fileno()
+    while os.read(fd, _STDIN_CHUNK_BYTES):
+        pass
     os.kill(os.getpid(), signal.SIGTERM)
 
 

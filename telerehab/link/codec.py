@@ -27,6 +27,7 @@ map whose keys are strings each present once, no extension types (UNDECODABLE), 
 order (BAD_FIELD, NOT_FINITE, OUT_OF_RANGE); the first failure is reported.
 """
 
+import functools
 import math
 import numbers
 from collections.abc import Callable
@@ -118,6 +119,8 @@ _FEEDBACK_KEYS: Final = frozenset(
 
 _COMMAND_KEYS_N: Final = len(_COMMAND_KEYS)
 _FEEDBACK_KEYS_N: Final = len(_FEEDBACK_KEYS)
+_SESSION_ID_MEMO_SIZE: Final = 8
+"""Session-id strings whose verdict is remembered (a link carries one or two)."""
 
 
 def encode(msg: LinkMsg) -> bytes:
@@ -138,6 +141,96 @@ def encode(msg: LinkMsg) -> bytes:
             wrong type, not finite or out of range (``field`` says which), WRONG_VERSION if
             ``schema_version`` is not SCHEMA_VERSION, WRONG_TYPE if ``msg`` is not a message.
     """
+    # Fast path: a message whose fields are already plain ints and floats, all in range, is
+    # packed as it stands; the predicate is the decoders' own (_command_ok, _feedback_ok).
+    if type(msg) is CommandMsg:
+        (version, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j, flags, ep) = msg
+        if (
+            type(version) is int
+            and version == SCHEMA_VERSION
+            and _command_ok(
+                session_id, seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j, flags
+            )
+        ):
+            packed: bytes = msgpack.packb(
+                {
+                    "type": COMMAND_TYPE,
+                    "v": version,
+                    "sid": session_id,
+                    "seq": seq,
+                    "tick": tick,
+                    "t_s": t_s,
+                    "wall_ns": wall_ns,
+                    "ep": ep,
+                    "x_m": x_m,
+                    "v_m_s": v_m_s,
+                    "e_in_j": e_in_j,
+                    "e_out_j": e_out_j,
+                    "flags": flags,
+                }
+            )
+            return packed
+    elif type(msg) is FeedbackMsg:
+        (
+            version,
+            session_id,
+            seq,
+            tick,
+            t_s,
+            wall_ns,
+            f_n,
+            x_m,
+            v_m_s,
+            drawer_m,
+            e_in_j,
+            e_out_j,
+            flags,
+            ep,
+        ) = msg
+        if (
+            type(version) is int
+            and version == SCHEMA_VERSION
+            and _feedback_ok(
+                session_id,
+                seq,
+                tick,
+                t_s,
+                wall_ns,
+                ep,
+                f_n,
+                x_m,
+                v_m_s,
+                drawer_m,
+                e_in_j,
+                e_out_j,
+                flags,
+            )
+        ):
+            packed = msgpack.packb(
+                {
+                    "type": FEEDBACK_TYPE,
+                    "v": version,
+                    "sid": session_id,
+                    "seq": seq,
+                    "tick": tick,
+                    "t_s": t_s,
+                    "wall_ns": wall_ns,
+                    "ep": ep,
+                    "f_n": f_n,
+                    "x_m": x_m,
+                    "v_m_s": v_m_s,
+                    "drawer_m": drawer_m,
+                    "e_in_j": e_in_j,
+                    "e_out_j": e_out_j,
+                    "flags": flags,
+                }
+            )
+            return packed
+    return _encode_converted(msg)
+
+
+def _encode_converted(msg: LinkMsg) -> bytes:
+    """Encode any message :func:`encode` accepts: convert every field, check the map, pack."""
     wire: dict[str, object]
     if isinstance(msg, CommandMsg):
         wire = {
@@ -190,7 +283,7 @@ def encode(msg: LinkMsg) -> bytes:
             allowed=str(SCHEMA_VERSION),
         )
     check(wire)
-    packed: bytes = msgpack.packb(wire, use_bin_type=True)
+    packed: bytes = msgpack.packb(wire)  # use_bin_type=True is msgpack's default since 1.0
     return packed
 
 
@@ -208,7 +301,12 @@ def decode_command(data: Payload) -> CommandMsg:
             WRONG_TYPE, BAD_FIELD, NOT_FINITE or OUT_OF_RANGE; never anything else, whatever
             ``data`` holds.
     """
-    return _check_command(_unpack(data, COMMAND_TYPE))
+    obj = _unpack(data)
+    msg = _fast_command(obj)
+    if msg is None:
+        _check_header(obj, COMMAND_TYPE)
+        msg = _check_command(obj)
+    return msg
 
 
 def decode_feedback(data: Payload) -> FeedbackMsg:
@@ -223,7 +321,12 @@ def decode_feedback(data: Payload) -> FeedbackMsg:
     Raises:
         MessageRejectedError: as :func:`decode_command`.
     """
-    return _check_feedback(_unpack(data, FEEDBACK_TYPE))
+    obj = _unpack(data)
+    msg = _fast_feedback(obj)
+    if msg is None:
+        _check_header(obj, FEEDBACK_TYPE)
+        msg = _check_feedback(obj)
+    return msg
 
 
 def decode(data: Payload) -> LinkMsg:
@@ -238,14 +341,15 @@ def decode(data: Payload) -> LinkMsg:
     Raises:
         MessageRejectedError: as :func:`decode_command`; WRONG_TYPE if ``type`` is neither.
     """
-    obj = _unpack(data, None)
+    obj = _unpack(data)
+    _check_header(obj, None)
     if obj["type"] == COMMAND_TYPE:
         return _check_command(obj)
     return _check_feedback(obj)
 
 
-def _unpack(data: object, expected_type: MsgType | None) -> dict[Any, Any]:
-    """Unpack bytes into a map whose version and type are right; see the module docstring."""
+def _unpack(data: object) -> dict[Any, Any]:
+    """Unpack bytes into one map with as many distinct keys as entries (else UNDECODABLE)."""
     if type(data) is not bytes and not isinstance(data, (bytes, bytearray, memoryview)):
         raise MessageRejectedError(
             RejectReason.UNDECODABLE,
@@ -290,6 +394,11 @@ def _unpack(data: object, expected_type: MsgType | None) -> dict[Any, Any]:
             f"the map holds {entries} entries but only {len(obj)} distinct keys",
             allowed="one msgpack map with string keys, each once",
         )
+    return obj
+
+
+def _check_header(obj: dict[Any, Any], expected_type: MsgType | None) -> None:
+    """Check that every key is a string, then ``v``, then ``type``; see the module docstring."""
     for key in obj:
         if type(key) is not str:
             raise MessageRejectedError(
@@ -341,29 +450,27 @@ def _unpack(data: object, expected_type: MsgType | None) -> dict[Any, Any]:
             value=msg_type,
             allowed=repr(expected_type),
         )
-    return obj
 
 
-def _check_command(obj: dict[Any, Any]) -> CommandMsg:
-    """Validate an unpacked command map (version and type already checked) into a message."""
-    try:
-        session_id = obj["sid"]
-        seq = obj["seq"]
-        tick = obj["tick"]
-        t_s = obj["t_s"]
-        wall_ns = obj["wall_ns"]
-        ep = obj["ep"]
-        x_m = obj["x_m"]
-        v_m_s = obj["v_m_s"]
-        e_in_j = obj["e_in_j"]
-        e_out_j = obj["e_out_j"]
-        flags = obj["flags"]
-    except KeyError:
-        _raise_key_set(obj, _COMMAND_KEYS)
-    if len(obj) != _COMMAND_KEYS_N:  # every expected key is there, so some are extra
-        _raise_key_set(obj, _COMMAND_KEYS)
-    # Fast path: one boolean expression for a message that is all right (floats sent as floats).
-    if not (
+def _command_ok(
+    session_id: object,
+    seq: object,
+    tick: object,
+    t_s: object,
+    wall_ns: object,
+    ep: object,
+    x_m: object,
+    v_m_s: object,
+    e_in_j: object,
+    e_out_j: object,
+    flags: object,
+) -> bool:
+    """Whether a command's fields are right as they stand: ints as int, floats as float, in range.
+
+    One boolean expression, the fast path of both encoding and decoding; False sends the caller
+    to the field-by-field checks that find the first bad field (or convert ints sent for floats).
+    """
+    return (
         type(seq) is int
         and 0 <= seq <= INT_FIELD_MAX
         and type(tick) is int
@@ -385,8 +492,179 @@ def _check_command(obj: dict[Any, Any]) -> CommandMsg:
         and type(flags) is int
         and 0 <= flags
         and not flags & ~COMMAND_FLAGS_MASK
-        and is_valid_session_id(session_id)
+        and type(session_id) is str
+        and _is_valid_session_str(session_id)
+    )
+
+
+def _feedback_ok(
+    session_id: object,
+    seq: object,
+    tick: object,
+    t_s: object,
+    wall_ns: object,
+    ep: object,
+    f_n: object,
+    x_m: object,
+    v_m_s: object,
+    drawer_m: object,
+    e_in_j: object,
+    e_out_j: object,
+    flags: object,
+) -> bool:
+    """Whether a feedback's fields are right as they stand; see :func:`_command_ok`."""
+    return (
+        type(seq) is int
+        and 0 <= seq <= INT_FIELD_MAX
+        and type(tick) is int
+        and 0 <= tick <= INT_FIELD_MAX
+        and type(t_s) is float
+        and 0.0 <= t_s <= TIME_MAX_S
+        and type(wall_ns) is int
+        and 0 <= wall_ns <= INT_FIELD_MAX
+        and type(ep) is int
+        and 0 <= ep <= INT_FIELD_MAX
+        and type(f_n) is float
+        and -FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
+        and type(x_m) is float
+        and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+        and type(v_m_s) is float
+        and -VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+        and type(drawer_m) is float
+        and -POSITION_LIMIT_M <= drawer_m <= POSITION_LIMIT_M
+        and type(e_in_j) is float
+        and 0.0 <= e_in_j <= ENERGY_MAX_J
+        and type(e_out_j) is float
+        and 0.0 <= e_out_j <= ENERGY_MAX_J
+        and type(flags) is int
+        and 0 <= flags
+        and not flags & ~FEEDBACK_FLAGS_MASK
+        and type(session_id) is str
+        and _is_valid_session_str(session_id)
+    )
+
+
+def _fast_command(obj: dict[Any, Any]) -> CommandMsg | None:
+    """The command in an unpacked map that is right in every respect, else None (no raising).
+
+    Exactly the expected number of keys, each found, means every key is one of the expected
+    strings: the checks of :func:`_check_header` and the key set hold without a loop.
+    """
+    if len(obj) != _COMMAND_KEYS_N:
+        return None
+    try:
+        version = obj["v"]
+        msg_type = obj["type"]
+        session_id = obj["sid"]
+        seq = obj["seq"]
+        tick = obj["tick"]
+        t_s = obj["t_s"]
+        wall_ns = obj["wall_ns"]
+        ep = obj["ep"]
+        x_m = obj["x_m"]
+        v_m_s = obj["v_m_s"]
+        e_in_j = obj["e_in_j"]
+        e_out_j = obj["e_out_j"]
+        flags = obj["flags"]
+    except KeyError:
+        return None
+    if not (
+        type(version) is int
+        and version == SCHEMA_VERSION
+        and type(msg_type) is str
+        and msg_type == COMMAND_TYPE
+        and _command_ok(session_id, seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j, flags)
     ):
+        return None
+    return CommandMsg(
+        SCHEMA_VERSION, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j, flags, ep
+    )
+
+
+def _fast_feedback(obj: dict[Any, Any]) -> FeedbackMsg | None:
+    """The feedback in an unpacked map that is right in every respect, else None.
+
+    See :func:`_fast_command`.
+    """
+    if len(obj) != _FEEDBACK_KEYS_N:
+        return None
+    try:
+        version = obj["v"]
+        msg_type = obj["type"]
+        session_id = obj["sid"]
+        seq = obj["seq"]
+        tick = obj["tick"]
+        t_s = obj["t_s"]
+        wall_ns = obj["wall_ns"]
+        ep = obj["ep"]
+        f_n = obj["f_n"]
+        x_m = obj["x_m"]
+        v_m_s = obj["v_m_s"]
+        drawer_m = obj["drawer_m"]
+        e_in_j = obj["e_in_j"]
+        e_out_j = obj["e_out_j"]
+        flags = obj["flags"]
+    except KeyError:
+        return None
+    if not (
+        type(version) is int
+        and version == SCHEMA_VERSION
+        and type(msg_type) is str
+        and msg_type == FEEDBACK_TYPE
+        and _feedback_ok(
+            session_id,
+            seq,
+            tick,
+            t_s,
+            wall_ns,
+            ep,
+            f_n,
+            x_m,
+            v_m_s,
+            drawer_m,
+            e_in_j,
+            e_out_j,
+            flags,
+        )
+    ):
+        return None
+    return FeedbackMsg(
+        SCHEMA_VERSION,
+        session_id,
+        seq,
+        tick,
+        t_s,
+        wall_ns,
+        f_n,
+        x_m,
+        v_m_s,
+        drawer_m,
+        e_in_j,
+        e_out_j,
+        flags,
+        ep,
+    )
+
+
+def _check_command(obj: dict[Any, Any]) -> CommandMsg:
+    """Validate an unpacked command map (version and type already checked) into a message."""
+    try:
+        session_id = obj["sid"]
+        seq = obj["seq"]
+        tick = obj["tick"]
+        t_s = obj["t_s"]
+        wall_ns = obj["wall_ns"]
+        ep = obj["ep"]
+        x_m = obj["x_m"]
+        v_m_s = obj["v_m_s"]
+        e_in_j = obj["e_in_j"]
+        e_out_j = obj["e_out_j"]
+        flags = obj["flags"]
+    except KeyError:
+        _raise_key_set(obj, _COMMAND_KEYS)
+    if len(obj) != _COMMAND_KEYS_N:  # every expected key is there, so some are extra
+        _raise_key_set(obj, _COMMAND_KEYS)
+    if not _command_ok(session_id, seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j, flags):
         # Slow path: find the first bad field (raises) or convert ints sent for floats.
         session_id = _check_session(session_id)
         (seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j) = _check_numbers(
@@ -418,34 +696,8 @@ def _check_feedback(obj: dict[Any, Any]) -> FeedbackMsg:
         _raise_key_set(obj, _FEEDBACK_KEYS)
     if len(obj) != _FEEDBACK_KEYS_N:  # every expected key is there, so some are extra
         _raise_key_set(obj, _FEEDBACK_KEYS)
-    # Fast path: one boolean expression for a message that is all right (floats sent as floats).
-    if not (
-        type(seq) is int
-        and 0 <= seq <= INT_FIELD_MAX
-        and type(tick) is int
-        and 0 <= tick <= INT_FIELD_MAX
-        and type(t_s) is float
-        and 0.0 <= t_s <= TIME_MAX_S
-        and type(wall_ns) is int
-        and 0 <= wall_ns <= INT_FIELD_MAX
-        and type(ep) is int
-        and 0 <= ep <= INT_FIELD_MAX
-        and type(f_n) is float
-        and -FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
-        and type(x_m) is float
-        and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
-        and type(v_m_s) is float
-        and -VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
-        and type(drawer_m) is float
-        and -POSITION_LIMIT_M <= drawer_m <= POSITION_LIMIT_M
-        and type(e_in_j) is float
-        and 0.0 <= e_in_j <= ENERGY_MAX_J
-        and type(e_out_j) is float
-        and 0.0 <= e_out_j <= ENERGY_MAX_J
-        and type(flags) is int
-        and 0 <= flags
-        and not flags & ~FEEDBACK_FLAGS_MASK
-        and is_valid_session_id(session_id)
+    if not _feedback_ok(
+        session_id, seq, tick, t_s, wall_ns, ep, f_n, x_m, v_m_s, drawer_m, e_in_j, e_out_j, flags
     ):
         # Slow path: find the first bad field (raises) or convert ints sent for floats.
         session_id = _check_session(session_id)
@@ -527,6 +779,12 @@ def _check_numbers(obj: dict[Any, Any], specs: tuple[_FieldSpec, ...]) -> list[A
                 )
         append(value)
     return values
+
+
+@functools.lru_cache(maxsize=_SESSION_ID_MEMO_SIZE)
+def _is_valid_session_str(value: str) -> bool:
+    """:func:`is_valid_session_id` of a string, remembered: spares a regex match per message."""
+    return is_valid_session_id(value)
 
 
 def _check_session(value: object) -> str:

@@ -151,6 +151,10 @@ class Impairment:
         self._last_due: float = -math.inf
         self._counter = 0
         self._heap: list[tuple[float, int, bytes]] = []
+        # Without jitter every delay is the same and without loss nothing is drawn: skip the
+        # draw calls (the random streams are the same either way).
+        self._fixed_delay = None if config.jitter_s > 0.0 else self._draw_delay()
+        self._lossless = config.loss == "none"
         self._pushed = 0
         self._lost = 0
         self._overflowed = 0
@@ -226,8 +230,8 @@ class Impairment:
             The delivery time (tick or [s]), or None if the message is lost.
         """
         self._pushed += 1
-        delay = self._draw_delay()
-        if self._draw_lost():
+        delay = self._draw_delay() if self._fixed_delay is None else self._fixed_delay
+        if not self._lossless and self._draw_lost():
             self._lost += 1
             return None
         due = now + delay

@@ -130,24 +130,31 @@ class LinkStats:
 
 
 class _DelayRing:
-    """Fixed-size ring buffer of delay samples [ms]; memory never grows."""
+    """Fixed-size ring buffer of delay samples [ms]; memory never grows.
+
+    A preallocated list, not a numpy array: storing one Python float per message into a list
+    costs a fraction of a numpy item assignment; :meth:`stats` converts once.
+    """
 
     def __init__(self, size: int) -> None:
-        self._samples_ms = np.zeros(size, dtype=np.float64)
+        self._samples_ms = [0.0] * size
+        self._size = size
         self._next = 0
         self._filled = 0
 
     def add(self, delay_ms: float) -> None:
-        self._samples_ms[self._next] = delay_ms
-        self._next = (self._next + 1) % self._samples_ms.shape[0]
-        if self._filled < self._samples_ms.shape[0]:
+        index = self._next
+        self._samples_ms[index] = delay_ms
+        index += 1
+        self._next = 0 if index == self._size else index
+        if self._filled < self._size:
             self._filled += 1
 
     def stats(self) -> DelayStats:
         if self._filled == 0:
             nan = float("nan")
             return DelayStats(0, nan, nan, nan, nan)
-        window = self._samples_ms[: self._filled]
+        window = np.array(self._samples_ms[: self._filled], dtype=np.float64)
         p50, p99 = np.percentile(window, [50.0, 99.0])
         return DelayStats(
             self._filled, float(window.mean()), float(p50), float(p99), float(window.max())
@@ -188,6 +195,7 @@ class LinkReceiver(Generic[MsgT]):
         self._rejected = dict.fromkeys(RejectReason, 0)
         self._wall_ring = _DelayRing(config.delay_window)
         self._tick_ring = _DelayRing(config.delay_window)
+        self._deadline_ms = config.deadline_s * 1e3
         self._last_seq: int | None = None
         # Bit i set: seq (last_seq - i) was received. Bounded to replay_window bits.
         self._seen_bits = 0
@@ -282,7 +290,13 @@ class LinkReceiver(Generic[MsgT]):
                 )
             if msg.epoch != self._epoch:
                 self._check_epoch(msg.epoch, now_s)
-            self._check_seq(msg.seq)
+            seq = msg.seq
+            last = self._last_seq
+            if last is not None and seq == last + 1:  # the common case, without the call
+                self._seen_bits = ((self._seen_bits << 1) | 1) & self._seen_mask
+                self._last_seq = seq
+            else:
+                self._check_seq(seq)
             self._last_accept_s = now_s
         except MessageRejectedError as error:
             self._reject(error)
@@ -292,11 +306,11 @@ class LinkReceiver(Generic[MsgT]):
         if wall_time_ns is not None:
             delay_ms = (wall_time_ns - msg.sender_wall_time_ns) / _NS_PER_MS
             self._wall_ring.add(delay_ms)
-            late = delay_ms > self._config.deadline_s * 1e3
+            late = delay_ms > self._deadline_ms
         if tick is not None:
             delay_ms = (tick - msg.sender_tick) * self._config.tick_period_s * 1e3
             self._tick_ring.add(delay_ms)
-            late = late or delay_ms > self._config.deadline_s * 1e3
+            late = late or delay_ms > self._deadline_ms
         if late:
             self._late += 1
         return msg

@@ -1,4 +1,4 @@
-"""The Zenoh 1.10 transport: one session, one publisher per key, subscribers drained by polling."""
+"""The Zenoh 1.10 transport: one session, one publisher per key, subscribers polled or waited on."""
 
 import json
 import logging
@@ -165,7 +165,7 @@ class ZenohSubscription(Subscription):
     """A Zenoh subscriber with a ring or FIFO channel, drained by the caller's loop.
 
     No callback runs user code on Zenoh's threads: samples wait in the channel until
-    :meth:`drain` takes them.
+    :meth:`drain` takes them, or :meth:`recv_blocking` sleeps until the next one arrives.
     """
 
     def __init__(
@@ -216,6 +216,31 @@ class ZenohSubscription(Subscription):
             time.sleep(0)
         remaining = timeout_s - (time.monotonic() - start)
         return poll_until_deadline(self, max(remaining, 0.0), self._key)
+
+    def recv_blocking(self) -> bytes:
+        """Block until one payload arrives and take it, sleeping in the channel (no polling).
+
+        For a loop with nothing to do until the next message (an echo, a ping-pong): the
+        thread is woken by Zenoh as soon as a sample is queued, where :meth:`wait` spins, then
+        polls. Zenoh's channel has no timed receive, so there is no timeout: to wake a blocked
+        call from another thread, use :meth:`ZenohTransport.interrupt` (:meth:`close` cannot:
+        Zenoh refuses to undeclare a subscriber that a thread is waiting on). Call it from one
+        thread at a time.
+
+        Returns:
+            The payload.
+
+        Raises:
+            TransportError: if the subscription is closed, or its transport was interrupted or
+                closed, before or during the wait.
+        """
+        if self._closed:
+            raise TransportError(f"the subscription to {self._key!r} is closed")
+        try:
+            sample = self._subscriber.recv()
+        except zenoh.ZError as exc:
+            raise TransportError(f"receiving on {self._key!r} stopped: {exc}") from exc
+        return sample.payload.to_bytes()
 
     def close(self) -> None:
         """See :meth:`Subscription.close`."""
@@ -335,6 +360,15 @@ class ZenohTransport(Transport):
                     f"no subscriber matched {key!r} within timeout_s={timeout_s}"
                 )
             time.sleep(min(WAIT_POLL_S * 10, remaining_s))
+
+    def interrupt(self) -> None:
+        """Close the Zenoh session from any thread, waking every blocked receive at once.
+
+        A :meth:`ZenohSubscription.recv_blocking` waiting now, or called later, raises
+        ``TransportError``; so does :meth:`publish`. The thread that owns the transport must
+        still call :meth:`close`. Idempotent.
+        """
+        self._session.close()  # type: ignore[no-untyped-call]  # untyped in stub
 
     def close(self) -> None:
         """See :meth:`Transport.close`: undeclares everything, then closes the session."""

@@ -124,6 +124,23 @@ def test_intflag_and_numpy_scalars_are_encoded_as_plain_numbers() -> None:
     np.testing.assert_allclose(decoded.position_m, 0.5, rtol=0.0, atol=0.0)
 
 
+def test_plain_and_converted_fields_encode_to_the_same_bytes() -> None:
+    # Plain ints and floats take encode's fast path, numpy scalars and IntFlags the converting
+    # one: both must write the same wire bytes.
+    command = make_command(5)
+    converted_command = command._replace(
+        seq=np.int64(command.seq),
+        position_m=np.float64(command.position_m),
+        flags=CommandFlags(command.flags),
+    )
+    assert encode(converted_command) == encode(command)
+    feedback = make_feedback(6)
+    converted_feedback = feedback._replace(
+        sender_tick=np.uint32(feedback.sender_tick), force_n=np.float64(feedback.force_n)
+    )
+    assert encode(converted_feedback) == encode(feedback)
+
+
 def test_integers_are_accepted_for_float_fields() -> None:
     decoded = decode_command(pack(command_wire(x_m=1, t_s=0, e_in_j=12)))
     assert type(decoded.position_m) is float and decoded.position_m == 1.0

@@ -2,6 +2,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -139,6 +140,41 @@ def test_fifo_channel_and_the_reverse_direction(endpoint: str) -> None:
         b.wait_matched(KEY, timeout_s=5.0)
         b.publish(KEY, b"hello")
         assert collect(subscription, 1, timeout_s=5.0) == [b"hello"]
+
+
+def test_recv_blocking_takes_payloads_in_order(endpoint: str) -> None:
+    with (
+        ZenohTransport(ZenohConfig("peer", (endpoint,), (), subscriber_channel="fifo")) as a,
+        ZenohTransport(ZenohConfig("peer", (), (endpoint,))) as b,
+    ):
+        subscription = a.subscribe(KEY)
+        b.advertise(KEY, "block")
+        b.wait_matched(KEY, timeout_s=5.0)
+        for payload in (b"one", b"two", b"three"):
+            b.publish(KEY, payload)
+        assert [subscription.recv_blocking() for _ in range(3)] == [b"one", b"two", b"three"]
+
+
+def test_interrupt_wakes_a_blocked_recv_and_stops_publishing(endpoint: str) -> None:
+    transport = ZenohTransport(ZenohConfig("peer", (endpoint,), (), subscriber_channel="fifo"))
+    try:
+        subscription = transport.subscribe(KEY)
+        transport.advertise(KEY, "block")
+        # Whether the interrupt lands before or during the wait, the wait ends with the error.
+        interrupter = threading.Thread(target=transport.interrupt)
+        interrupter.start()
+        with pytest.raises(TransportError, match="stopped"):
+            subscription.recv_blocking()
+        interrupter.join()
+        with pytest.raises(TransportError, match="stopped"):
+            subscription.recv_blocking()
+        with pytest.raises(TransportError, match="cannot publish"):
+            transport.publish(KEY, b"x")
+        transport.interrupt()  # idempotent
+    finally:
+        transport.close()
+    with pytest.raises(TransportError, match="closed"):
+        subscription.recv_blocking()
 
 
 def test_endpoint_over_zenoh_adds_the_configured_delay(
