@@ -25,6 +25,7 @@ from telerehab.link.messages import (
     FeedbackMsg,
 )
 from telerehab.link.receiver import LinkReceiver, LinkStats
+from telerehab.teleop.inbox import Inbox
 from telerehab.teleop.signals import SignalTable
 
 _LOG = logging.getLogger(__name__)
@@ -89,13 +90,10 @@ class MasterSide:
         self.reflection = ForceReflection(cfg.reflection, self.device.position_m)
         link = cfg.link
         self.session_id = link.session_id
-        self.receiver = LinkReceiver.for_feedback(link.receiver(self.dt_s))
-        self.realtime = realtime
+        self.inbox = Inbox(LinkReceiver.for_feedback(link.receiver(self.dt_s)), realtime)
         self.epoch = secrets.randbits(62)
         self.table = SignalTable(MASTER_COLUMNS, capacity_ticks)
         self.watchdog_timeout_s = link.watchdog_timeout_s
-        self._fb: FeedbackMsg | None = None
-        self._fb_time_s = -float("inf")
         self._link_up = False
         self._seq = 0
         self._first_tick: int | None = None
@@ -108,7 +106,7 @@ class MasterSide:
 
     def stats(self) -> LinkStats:
         """The feedback receiver's statistics."""
-        return self.receiver.stats()
+        return self.inbox.stats()
 
     def step(self, tick: int, now_s: float, received: list[bytes]) -> bytes:
         """Run one tick.
@@ -122,21 +120,11 @@ class MasterSide:
             The encoded command of this tick.
         """
         wall_ns = time.time_ns()
-        receiver = self.receiver
-        for payload in received:
-            msg = receiver.receive(
-                payload,
-                wall_time_ns=wall_ns if self.realtime else None,
-                tick=None if self.realtime else tick,
-                now_s=now_s,
-            )
-            if msg is not None:
-                self._fb = msg
-                self._fb_time_s = now_s
-        fb = self._fb
+        inbox = self.inbox
+        fb = inbox.take(received, tick, now_s, wall_ns)
         if self._first_tick is None and fb is not None:
             self._start(tick, fb)
-        age_s = now_s - self._fb_time_s
+        age_s = inbox.age_s(now_s)
         up = fb is not None and age_s < self.watchdog_timeout_s
         if up != self._link_up:
             self._link_up = up
@@ -182,7 +170,7 @@ class MasterSide:
                 fb.position_m if fb is not None else float("nan"),
                 age_s if fb is not None else float("nan"),
                 1.0 if up else 0.0,
-                float(receiver.accepted),
+                float(inbox.accepted),
             )
         )
         command = CommandMsg(

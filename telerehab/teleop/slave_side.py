@@ -14,12 +14,12 @@ from telerehab.link.messages import (
     SCHEMA_VERSION,
     VELOCITY_LIMIT_M_S,
     CommandFlags,
-    CommandMsg,
     FeedbackFlags,
     FeedbackMsg,
 )
 from telerehab.link.receiver import LinkReceiver, LinkStats
 from telerehab.station import SlaveStation, StationState
+from telerehab.teleop.inbox import Inbox
 from telerehab.teleop.signals import SignalTable
 
 _LOG = logging.getLogger(__name__)
@@ -80,14 +80,11 @@ class SlaveSide:
         self.dt_s = cfg.sim.timestep_s
         link = cfg.link
         self.session_id = link.session_id
-        self.receiver = LinkReceiver.for_commands(link.receiver(self.dt_s))
-        self.realtime = realtime
+        self.inbox = Inbox(LinkReceiver.for_commands(link.receiver(self.dt_s)), realtime)
         self.epoch = secrets.randbits(62)
         self.table = SignalTable(SLAVE_COLUMNS, capacity_ticks)
         self.watchdog_timeout_s = link.watchdog_timeout_s
         self.drift_gain_1_s = cfg.controller.tmkt_drift_gain_1_s
-        self._cmd: CommandMsg | None = None
-        self._cmd_time_s = -float("inf")
         self._engaged = False
         self._offset_m = 0.0
         self._seq = 0
@@ -105,7 +102,7 @@ class SlaveSide:
 
     def stats(self) -> LinkStats:
         """The command receiver's statistics."""
-        return self.receiver.stats()
+        return self.inbox.stats()
 
     def step(self, tick: int, now_s: float, received: list[bytes]) -> bytes:
         """Run one tick.
@@ -119,19 +116,9 @@ class SlaveSide:
             The encoded feedback message of this tick.
         """
         wall_ns = time.time_ns()
-        receiver = self.receiver
-        for payload in received:
-            msg = receiver.receive(
-                payload,
-                wall_time_ns=wall_ns if self.realtime else None,
-                tick=None if self.realtime else tick,
-                now_s=now_s,
-            )
-            if msg is not None:
-                self._cmd = msg
-                self._cmd_time_s = now_s
-        cmd = self._cmd
-        age_s = now_s - self._cmd_time_s
+        inbox = self.inbox
+        cmd = inbox.take(received, tick, now_s, wall_ns)
+        age_s = inbox.age_s(now_s)
         alive = cmd is not None and age_s < self.watchdog_timeout_s
         wants = cmd is not None and cmd.flags & _ENABLED and not cmd.flags & _HOLD
         station = self.station
@@ -185,7 +172,7 @@ class SlaveSide:
                 age_s if cmd is not None else float("nan"),
                 0.0 if self._engaged else 1.0,
                 1.0 if state.limits_active else 0.0,
-                float(receiver.accepted),
+                float(inbox.accepted),
             )
         )
         feedback = FeedbackMsg(
