@@ -8,13 +8,16 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
 
 
 def free_port() -> int:
@@ -117,3 +120,38 @@ def start_side(
         env=env,
     )
     return Side(role, proc, out)
+
+
+class StreamWatch:
+    """A test peer connected to the slave, reading one of the session's streams as it runs."""
+
+    def __init__(self, endpoint: str, key: str, *, listen: tuple[str, ...] = ()) -> None:
+        from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport
+
+        self.transport = ZenohTransport(
+            ZenohConfig(
+                mode="peer",
+                listen_endpoints=listen,
+                connect_endpoints=(endpoint,),
+                subscriber_channel="fifo",
+            )
+        )
+        self.subscription = self.transport.subscribe(key)
+
+    def wait_for(self, decode: Callable[[bytes], T], pred: Callable[[T], bool],
+                 timeout_s: float) -> T:
+        """The first decoded message that satisfies ``pred``; AssertionError at the deadline."""
+        deadline = time.monotonic() + timeout_s
+        while (remaining := deadline - time.monotonic()) > 0.0:
+            try:
+                payloads = self.subscription.wait(remaining)
+            except TimeoutError:
+                break
+            for payload in payloads:
+                msg = decode(payload)
+                if pred(msg):
+                    return msg
+        raise AssertionError(f"no message satisfied the condition within {timeout_s} s")
+
+    def close(self) -> None:
+        self.transport.close()

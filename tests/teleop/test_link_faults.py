@@ -12,18 +12,19 @@ import pytest
 from telerehab.config.link import with_overrides
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
-from telerehab.link.codec import decode_command
-from telerehab.link.keys import command_key
+from telerehab.link.codec import decode_command, decode_feedback
+from telerehab.link.keys import command_key, feedback_key
 from telerehab.link.malformed import expected_counts, generate_malformed
-from telerehab.link.messages import RejectReason
+from telerehab.link.messages import FeedbackFlags, RejectReason
 from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport
 from telerehab.teleop.session import build_operator, run_pair
 
-from .procs import free_port, session_name, start_side, write_configs
+from .procs import StreamWatch, free_port, session_name, start_side, write_configs
 
 pytestmark = pytest.mark.integration
 
 DT_S = 0.001
+SAFE_HOLD = int(FeedbackFlags.SAFE_HOLD)
 
 
 def _configs(tmp_path: Path, prefix: str) -> tuple[Path, Path, str, str]:
@@ -83,22 +84,30 @@ def test_lockstep_delay_is_exactly_d_ticks_in_both_directions() -> None:
 
 
 def test_killing_the_master_holds_the_slave_and_a_new_master_resumes(tmp_path: Path) -> None:
-    slave_cfg, master_cfg, _, _ = _configs(tmp_path, "kill")
+    slave_cfg, master_cfg, session, endpoint = _configs(tmp_path, "kill")
     out = tmp_path / "run"
     slave = start_side("slave", slave_cfg, out, ["--duration-s", "18"])
+    watch = StreamWatch(endpoint, feedback_key(session))
     first = start_side("master", master_cfg, tmp_path / "m1", ["--duration-s", "60"])
     second = None
     try:
-        time.sleep(5.5)  # the first therapist is opening the drawer
+        # The first therapist is opening the drawer: kill their master mid-motion.
+        watch.wait_for(decode_feedback, lambda m: m.drawer_position_m > 0.08, 40.0)
         first.proc.kill()
         first.proc.wait(10)
-        time.sleep(1.5)  # the slave is alone
+        # The slave is alone: wait for its hold, then 1.5 s more of its time.
+        held = watch.wait_for(decode_feedback, lambda m: bool(m.flags & SAFE_HOLD), 10.0)
+        watch.wait_for(
+            decode_feedback, lambda m: m.sender_time_s >= held.sender_time_s + 1.5, 10.0
+        )
+        watch.close()
         second = start_side("master", master_cfg, tmp_path / "m2", ["--duration-s", "8"])
         code, text = second.finish(60)
         assert code == 0, text
         code, text = slave.finish(60)
         assert code == 0, text
     finally:
+        watch.close()
         first.stop()
         if second is not None:
             second.stop()
@@ -163,9 +172,12 @@ def test_a_flood_of_malformed_commands_is_rejected_and_counted_while_a_master_ru
         key = command_key(session)
         spy = attacker.subscribe(key)
         attacker.advertise(key, "block")
-        observed = decode_command(spy.wait(20.0)[-1])
-        time.sleep(0.5)  # past the master's start-up
-        observed = decode_command(spy.wait(5.0)[-1])
+        # Past the master's start-up: a live command from its second half-second.
+        observed = None
+        deadline = time.monotonic() + 30.0
+        while observed is None or observed.seq < 500:
+            assert time.monotonic() < deadline, "no live command seen"
+            observed = decode_command(spy.wait(deadline - time.monotonic())[-1])
         spy.close()  # its own FIFO would fill with the flood and block the publisher
         template = observed._replace(seq=max(observed.seq - 1000, 0))
         messages = generate_malformed(

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from .procs import free_port, session_name, start_side, write_configs
+from telerehab.link.codec import decode_feedback
+from telerehab.link.keys import feedback_key
+
+from .procs import StreamWatch, free_port, session_name, start_side, write_configs
 
 pytestmark = pytest.mark.integration
 
@@ -99,13 +102,17 @@ def test_lockstep_over_zenoh_equals_the_one_process_run(tmp_path: Path) -> None:
 
 
 def test_sigterm_stops_a_waiting_slave_cleanly_with_its_statistics(tmp_path: Path) -> None:
-    slave_cfg, _, _ = _pair(tmp_path, "term")
+    slave_cfg, _, session = _pair(tmp_path, "term")
+    endpoint = tomllib.loads(slave_cfg.read_text())["link"]["network"]["listen"][0]
     slave = start_side("slave", slave_cfg, tmp_path / "run", ["--clock", "realtime"])
+    watch = StreamWatch(endpoint, feedback_key(session))
     try:
-        time.sleep(3.0)  # let it start its loop; the assertion below does not depend on timing
+        watch.wait_for(decode_feedback, lambda m: m.sender_tick >= 100, 30.0)  # its loop runs
+        watch.close()
         slave.stop()
         code, text = slave.finish(20)
     finally:
+        watch.close()
         slave.stop()
     assert code == 0, text
     assert "ticks in" in text and "link received 0" in text
