@@ -52,8 +52,9 @@ def test_realtime_tmkt_trial_over_zenoh_opens_the_drawer_and_saves_both_sides(
     assert stats_s["link"]["accepted"] > 9500
     assert stats_m["link"]["accepted"] > 9500
     assert sum(stats_s["link"]["rejected"].values()) == 0
-    # The link's one-way delay on loopback is well under a tick.
-    assert stats_s["link"]["wall_delay_ms"]["p50_ms"] < 1.0
+    # One-way delay on loopback: the transport's tens of µs plus the wait for the slave's next
+    # tick (0-1 ms, set by the two loops' relative phase), so under two ticks.
+    assert stats_s["link"]["wall_delay_ms"]["p50_ms"] < 2.0
     assert "link received" in text and "one-way delay" in text_s
 
 
