@@ -73,6 +73,7 @@ class RehabSim:
             self.drawer_dof_adr = int(j.dofadr[0])
             self.drawer_body = m.body("drawer/drawer").id
             self.drawer_travel_m = float(j.range[1] - j.range[0])
+            self._drawer_joint_id = int(j.id)
             # Opening direction in the world: the slide axis rotated by its body's frame.
             mujoco.mj_kinematics(m, self.data)
             self.opening_axis_world = (
@@ -199,6 +200,24 @@ class RehabSim:
         np.matmul(self._wrench_sensor_view, self._ft_rot_t_view, out=w)
         np.subtract(self._minus_weight, w, out=w)
         return w[0], w[1]
+
+    def drawer_end_stop_force_n(self) -> float:
+        """Force the drawer's travel limits press on it now, in [N] (0 away from the stops).
+
+        The sum of MuJoCo's joint-limit constraint forces on the slide joint, from the last step
+        (positive magnitudes: whichever stop, open or closed, is touched). Cheap but not free:
+        for summaries and checks, not for every tick.
+        """
+        if not self.has_drawer:
+            return 0.0
+        d = self.data
+        n = d.nefc
+        if n == 0:
+            return 0.0
+        mask = (d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT) & (
+            d.efc_id[:n] == self._drawer_joint_id
+        )
+        return float(np.abs(d.efc_force[:n][mask]).sum())
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when there were none)."""

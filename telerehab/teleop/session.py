@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final, Literal
 
@@ -152,6 +153,7 @@ def run_pair(
     clock_mode: ClockMode,
     *,
     stop: threading.Event | None = None,
+    on_tick: Callable[[int, MasterSide, SlaveSide], None] | None = None,
 ) -> PairResult:
     """Run master and slave in one process over an in-memory link, on one clock.
 
@@ -165,6 +167,8 @@ def run_pair(
         duration_s: simulated duration [s].
         clock_mode: ``"lockstep"`` or ``"realtime"``.
         stop: set it to end early.
+        on_tick: called after both sides stepped, with the tick and the sides (e.g. to record
+            the rows they just appended); it runs on the loop's time.
 
     Returns:
         Both sides and the timing.
@@ -204,6 +208,8 @@ def run_pair(
                 m_port.end(tick, now_s)
                 s_port.send(slave.step(tick, now_s, s_port.begin(tick, now_s)), tick, now_s)
                 s_port.end(tick, now_s)
+                if on_tick is not None:
+                    on_tick(tick, master, slave)
                 done += 1
         finally:
             m_port.close()

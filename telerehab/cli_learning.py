@@ -1,0 +1,298 @@
+"""Subcommands from demonstration to imitation: record, learn, imitate, experiment, demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from telerehab.config.master import MasterConfig
+    from telerehab.config.slave import SlaveConfig
+    from telerehab.viz import Sink
+
+
+def _configs(args: argparse.Namespace) -> tuple[MasterConfig, SlaveConfig]:
+    from telerehab.config.master import MasterConfig, load_master_config
+    from telerehab.config.slave import SlaveConfig, load_slave_config
+
+    mcfg = load_master_config(args.master_config) if args.master_config else MasterConfig()
+    scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
+    return mcfg, scfg
+
+
+@contextmanager
+def _progress_bar(total: int, desc: str, enabled: bool) -> Iterator[Any]:
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="step", disable=not enabled, dynamic_ncols=True)
+    try:
+        yield bar
+    finally:
+        bar.close()
+
+
+def _stepper(bar: Any) -> Callable[[str], None]:
+    """A progress callback that advances ``bar`` by one step and shows ``msg``."""
+
+    def step(msg: str) -> None:
+        bar.set_postfix_str(msg)
+        bar.update(1)
+
+    return step
+
+
+@contextmanager
+def _sink(spec: str, recording_id: str) -> Iterator[Sink | None]:
+    if spec == "off":
+        yield None
+        return
+    from telerehab.viz import open_sink
+
+    sink = open_sink(spec, app_id="telerehab", recording_id=recording_id, role="experiment")
+    try:
+        yield sink
+    finally:
+        sink.close()
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from telerehab.data import Dataset
+    from telerehab.experiments.demonstrations import SessionPlan, record_session, recorded_keys
+
+    mcfg, scfg = _configs(args)
+    if args.seed is not None:
+        import dataclasses
+
+        mcfg = dataclasses.replace(mcfg, seed=args.seed)
+        scfg = dataclasses.replace(scfg, seed=args.seed)
+    modalities = tuple(m.strip() for m in args.modality.split(",") if m.strip())
+    plan = SessionPlan(
+        participants=tuple(range(1, args.participants + 1)),
+        trials=args.trials,
+        modalities=modalities,  # validated by SessionPlan
+        trial_duration_s=args.duration_s,
+    )
+    out = Path(args.out)
+    if (out / "dataset.json").exists():
+        dataset = Dataset.open(out)
+        skip = recorded_keys(dataset.episodes())
+    else:
+        dataset = Dataset.create(out)
+        skip = set()
+    todo = [k for k in plan.trial_keys() if k not in skip]
+    with _progress_bar(len(todo), "recording", not args.quiet) as bar:
+        infos = record_session(
+            dataset,
+            mcfg,
+            scfg,
+            plan,
+            realtime=args.clock == "realtime",
+            progress=_stepper(bar),
+            skip=skip,
+            processes=args.clock == "realtime",
+            master_config=args.master_config,
+            slave_config=args.slave_config,
+        )
+    print(f"recorded {len(infos)} episodes into {out} ({len(skip)} were already there)")
+    return 0
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from telerehab.data import Dataset
+    from telerehab.experiments.modality import demonstrations_of
+    from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
+
+    cfg = LearnConfig(
+        n_components_state=args.components,
+        n_components_time=args.time_components,
+        selection=args.select,
+        seed=args.seed,
+    )
+    demos = []
+    sources = []
+    for path in args.datasets:
+        dataset = Dataset.open(path)
+        infos = [
+            i
+            for i in dataset.episodes()
+            if i.status in ("complete", "recovered")
+            and (args.participant is None or i.meta.participant == args.participant)
+            and (args.modality is None or i.meta.modality == args.modality)
+        ]
+        demos += demonstrations_of(dataset, infos, cfg)
+        sources += [f"{path}:{i.episode_id}" for i in infos]
+    if not demos:
+        from telerehab.errors import DatasetError
+
+        raise DatasetError(
+            f"no usable episodes in {', '.join(args.datasets)} for participant "
+            f"{args.participant if args.participant is not None else 'any'}, modality "
+            f"{args.modality or 'any'}"
+        )
+    skill = learn_skill(demos, cfg, metadata={"episodes": sources})
+    path = save_skill(args.out, skill)
+    p = skill.policy
+    print(
+        f"learned from {len(demos)} demonstrations: K = {skill.state_model.n_components} "
+        f"(state), {skill.time_model.n_components} (time); goal {1e3 * p.goal_m:.1f} mm"
+    )
+    print(f"model: {path}")
+    return 0
+
+
+def _cmd_imitate(args: argparse.Namespace) -> int:
+    from telerehab.config.slave import SlaveConfig, load_slave_config
+    from telerehab.experiments.imitation import run_imitation
+    from telerehab.learning.skill import load_skill
+    from telerehab.teleop.process import stop_on_signals
+
+    skill = load_skill(args.model)
+    scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
+    with stop_on_signals() as stop:
+        result = run_imitation(scfg, skill, args.duration_s, clock_mode=args.clock, stop=stop)
+    s = result.summary()
+    print(
+        f"imitation ({args.clock}): goal {1e3 * result.goal_m:.1f} mm, final "
+        f"{1e3 * result.final_position_m:.1f} mm, overshoot {1e3 * result.overshoot_m:.2f} mm, "
+        f"rest speed {1e3 * result.rest_speed_m_s:.3f} mm/s, end stop "
+        f"{result.end_stop_force_n:.2f} N, mean GMR variance "
+        f"{1e6 * result.var_mean_m2_s2:.1f} (mm/s)²: "
+        f"{'reached' if result.reached else 'NOT reached'}"
+    )
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        result.table.save_npz(out / "imitation.npz", {"model": str(args.model), **s})
+        (out / "imitation.json").write_text(json.dumps(s, indent=2, sort_keys=True) + "\n")
+        print(f"signals: {out / 'imitation.npz'}")
+    return 0 if result.reached else 3
+
+
+def run_modality(args: argparse.Namespace, participants: int, trials: int, out: Path) -> int:
+    """Run the modality experiment with a progress bar; print where the results are."""
+    from telerehab.experiments.modality import ModalityConfig, run_modality_experiment
+    from telerehab.learning.skill import LearnConfig
+
+    mcfg, scfg = _configs(args)
+    cfg = ModalityConfig(
+        participants=participants, trials=trials, seed=args.seed, learn=LearnConfig(seed=args.seed)
+    )
+    steps = participants * 2 * (trials + 2)
+    rrd = out / "recording.rrd"
+    spec = args.rerun if args.rerun != "save" else f"save={rrd}"
+    t0 = time.perf_counter()
+    with (
+        _sink(spec, f"modality-{args.seed}") as sink,
+        _progress_bar(steps, "modality", not args.quiet) as bar,
+    ):
+        report = run_modality_experiment(
+            out,
+            cfg,
+            mcfg,
+            scfg,
+            sink=sink,
+            progress=_stepper(bar),
+        )
+    elapsed = time.perf_counter() - t0
+    tt = report["t_test"]
+    reached = sum(r["reached"] for r in report["imitation"])
+    print(
+        f"{participants} participants × {trials} trials × 2 modalities in {elapsed:.0f} s; "
+        f"imitation reached the goal in {reached}/{len(report['imitation'])} runs"
+    )
+    if tt["p_value"] is not None:
+        print(f"t-test on the mean GMR variance, RMKT vs TMKT: p = {tt['p_value']:.4f}")
+    print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
+    if spec.startswith("save="):
+        print(f"recording: {rrd}  (open with: telerehab view {rrd})")
+    return 0 if report["all_reached"] else 3
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    return run_modality(args, args.participants, args.trials, Path(args.out))
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
+    return run_modality(args, 2, 3, out)
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--master-config", help="master TOML (therapist population, master, link)")
+    p.add_argument("--slave-config", help="slave TOML (robot, drawer, patient, link)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``record``, ``learn``, ``imitate``, ``experiment modality`` and ``demo``."""
+    demo = sub.add_parser(
+        "demo",
+        help="a full session on the embedded simulated default: "
+        "2 participants × 3 trials per modality, learn, imitate, report",
+    )
+    demo.add_argument("--out", help="run folder (default runs/demo-<time>)")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument(
+        "--rerun",
+        default="save",
+        help="save (recording.rrd in the run folder, default) | off | spawn | "
+        "connect[=URL] | serve | save=PATH",
+    )
+    _add_common(demo)
+    demo.set_defaults(func=_cmd_demo)
+
+    rec = sub.add_parser("record", help="record demonstrations into a dataset")
+    rec.add_argument("--out", required=True, help="dataset folder (resumed if it exists)")
+    rec.add_argument("--participants", type=int, default=4)
+    rec.add_argument("--trials", type=int, default=5, help="trials per participant and modality")
+    rec.add_argument("--modality", default="rmkt,tmkt", help="rmkt, tmkt or rmkt,tmkt")
+    rec.add_argument("--duration-s", type=float, default=10.0, help="simulated seconds per trial")
+    rec.add_argument(
+        "--clock",
+        choices=["lockstep", "realtime"],
+        default="lockstep",
+        help="lockstep (default, one process) or realtime (TMKT over two processes)",
+    )
+    rec.add_argument("--seed", type=int, default=None, help="overrides the configs' seed")
+    _add_common(rec)
+    rec.set_defaults(func=_cmd_record)
+
+    learn = sub.add_parser("learn", help="learn a skill (GMM/GMR + stable policy) from datasets")
+    learn.add_argument("datasets", nargs="+", help="dataset folders")
+    learn.add_argument("--out", required=True, help="model file (NAME.npz; NAME.time.npz beside)")
+    learn.add_argument("--participant", type=int, default=None, help="only this participant")
+    learn.add_argument("--modality", choices=["rmkt", "tmkt"], default=None)
+    learn.add_argument("--components", type=int, default=12, help="K of the state model")
+    learn.add_argument("--time-components", type=int, default=16, help="K of the time model")
+    learn.add_argument(
+        "--select",
+        choices=["fixed", "bic", "heldout"],
+        default="fixed",
+        help="choose K of the state model by BIC or held-out likelihood",
+    )
+    learn.add_argument("--seed", type=int, default=0)
+    learn.set_defaults(func=_cmd_learn)
+
+    imitate = sub.add_parser("imitate", help="the slave alone, driven by a learned skill")
+    imitate.add_argument("--model", required=True, help="skill file from `telerehab learn`")
+    imitate.add_argument("--slave-config", help="slave TOML")
+    imitate.add_argument("--duration-s", type=float, default=12.0)
+    imitate.add_argument("--clock", choices=["lockstep", "realtime"], default="lockstep")
+    imitate.add_argument("--out", default=None, help="folder for the signals")
+    imitate.set_defaults(func=_cmd_imitate)
+
+    exp = sub.add_parser("experiment", help="experiments that write a report folder")
+    exp_sub = exp.add_subparsers(dest="experiment", required=True)
+    mod = exp_sub.add_parser("modality", help="RMKT vs TMKT (seed 003 Fig. 7c, t-test, Fig. 8)")
+    mod.add_argument("--participants", type=int, default=4)
+    mod.add_argument("--trials", type=int, default=5)
+    mod.add_argument("--seed", type=int, default=0)
+    mod.add_argument("--out", required=True, help="run folder")
+    mod.add_argument("--rerun", default="save", help="as for `telerehab demo`")
+    _add_common(mod)
+    mod.set_defaults(func=_cmd_experiment)

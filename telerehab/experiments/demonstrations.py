@@ -1,0 +1,546 @@
+"""Demonstration sessions: simulated participants giving RMKT and TMKT trials as episodes."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final, Literal
+
+import numpy as np
+
+from telerehab.config.master import MasterConfig
+from telerehab.config.slave import PatientConfig, SlaveConfig
+from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
+from telerehab.data.recorder import EpisodeRecorder
+from telerehab.errors import ConfigError, TransportError
+from telerehab.humans.operator import OperatorView
+from telerehab.humans.reference import ReferenceTrajectory
+from telerehab.humans.therapist import SimulatedTherapist
+from telerehab.station import SlaveStation
+from telerehab.teleop.master_side import MASTER_COLUMNS, MasterSide
+from telerehab.teleop.session import build_therapist, run_pair
+from telerehab.teleop.slave_side import SLAVE_COLUMNS, SlaveSide
+from telerehab.timing.clock import make_clock
+
+_LOG = logging.getLogger(__name__)
+
+Modality = Literal["rmkt", "tmkt"]
+MODALITIES: Final[tuple[Modality, ...]] = ("rmkt", "tmkt")
+
+_TASK_COLUMNS: Final = ("hand_force_n", "reference_m", "reference_m_s", "patient_force_n")
+"""Columns both modalities add: the therapist's hand force on whichever handle they hold, the
+reference shown to them at their own time, and the simulated patient's spring force."""
+
+RMKT_COLUMNS: Final = (
+    "tick",
+    "time_s",
+    "wall_time_s",
+    "s_m",
+    "sd_m_s",
+    "s_ref_m",
+    "sd_ref_m_s",
+    "force_n",
+    "drawer_m",
+    "error_m",
+    "off_axis_m",
+    "limits_active",
+    *_TASK_COLUMNS,
+)
+"""An RMKT episode's columns: the slave station's applied state per tick, plus the task's."""
+
+_MASTER_KEPT: Final = tuple(c for c in MASTER_COLUMNS if c not in ("tick", "hand_force_n"))
+TMKT_COLUMNS: Final = (
+    *SLAVE_COLUMNS,
+    *_TASK_COLUMNS,
+    *(f"master_{c}" for c in _MASTER_KEPT),
+)
+"""A TMKT episode's columns: the slave's signal table, the task's, then the master's signal
+table (same tick) with its names prefixed ``master_``."""
+
+COLUMNS: Final[dict[Modality, tuple[str, ...]]] = {"rmkt": RMKT_COLUMNS, "tmkt": TMKT_COLUMNS}
+
+
+@dataclass(frozen=True, slots=True)
+class SessionPlan:
+    """Who demonstrates what, and for how long.
+
+    Attributes:
+        participants: participant numbers (each has its own parameters and reference).
+        trials: trials per participant and modality (>= 1).
+        modalities: which modalities, in order.
+        trial_duration_s: simulated length of every trial [s]; must cover the references
+            (they end by ``start_s + duration_s`` of the therapist config).
+    """
+
+    participants: tuple[int, ...]
+    trials: int
+    modalities: tuple[Modality, ...] = MODALITIES
+    trial_duration_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not self.participants or any(p < 0 for p in self.participants):
+            raise ConfigError(f"participants = {self.participants}: need numbers >= 0")
+        if self.trials < 1:
+            raise ConfigError(f"trials = {self.trials}: need >= 1")
+        bad = [m for m in self.modalities if m not in MODALITIES]
+        if bad or not self.modalities:
+            raise ConfigError(f"modalities = {self.modalities}: available {', '.join(MODALITIES)}")
+        if not (math.isfinite(self.trial_duration_s) and 1.0 <= self.trial_duration_s <= 600.0):
+            raise ConfigError(f"trial_duration_s = {self.trial_duration_s}: need 1 … 600 s")
+
+    def trial_keys(self) -> list[tuple[int, Modality, int]]:
+        """(participant, modality, trial) in recording order."""
+        return [
+            (p, m, k)
+            for p in self.participants
+            for m in self.modalities
+            for k in range(self.trials)
+        ]
+
+
+def rmkt_config(slave_cfg: SlaveConfig) -> SlaveConfig:
+    """The slave config for RMKT: the impedance mode that lets the therapist move the robot."""
+    return dataclasses.replace(
+        slave_cfg, controller=dataclasses.replace(slave_cfg.controller, mode="rmkt_impedance")
+    )
+
+
+def tmkt_config(slave_cfg: SlaveConfig) -> SlaveConfig:
+    """The slave config for TMKT (and imitation): the slave follows a velocity command."""
+    return dataclasses.replace(
+        slave_cfg, controller=dataclasses.replace(slave_cfg.controller, mode="tmkt")
+    )
+
+
+def run_rmkt_trial(
+    slave_cfg: SlaveConfig,
+    therapist: SimulatedTherapist,
+    duration_s: float,
+    record: Callable[[tuple[float, ...]], None],
+    *,
+    realtime: bool = False,
+) -> int:
+    """One RMKT trial: the therapist's hand on the slave's handle, seeing the drawer directly.
+
+    Args:
+        slave_cfg: the slave config (its controller mode is set to ``rmkt_impedance``).
+        therapist: the participant's trial.
+        duration_s: simulated length [s].
+        record: called with each tick's row, in :data:`RMKT_COLUMNS` order.
+        realtime: tick against the wall clock (1 kHz) instead of as fast as possible.
+
+    Returns:
+        Ticks run.
+    """
+    station = SlaveStation(rmkt_config(slave_cfg))
+    dt = station.dt_s
+    clock = make_clock(
+        "realtime" if realtime else "lockstep", dt, slave_cfg.clock.on_time_tolerance_s
+    )
+    n = round(duration_s / dt)
+    axis = station.task.axis_world
+    push = np.zeros(3)
+    reference = therapist.reference
+    therapist.reset()
+    x = v = seen = 0.0
+    sim = station.sim
+    for tick in range(n):
+        clock.wait(tick)
+        t = tick * dt
+        f = therapist.hand_force_n(OperatorView(t, x, v, seen))
+        np.multiply(axis, f, out=push)
+        s = station.tick(hand_force_world_n=push)
+        x, v, seen = s.s_m, s.sd_m_s, s.drawer_m
+        record(
+            (
+                float(tick),
+                s.time_s,
+                time.time_ns() * 1e-9,
+                s.s_m,
+                s.sd_m_s,
+                s.s_ref_m,
+                s.sd_ref_m_s,
+                s.force_n,
+                s.drawer_m,
+                s.error_m,
+                s.off_axis_m,
+                1.0 if s.limits_active else 0.0,
+                f,
+                reference.position_m(t),
+                reference.velocity_m_s(t),
+                sim.patient_force_n,
+            )
+        )
+    return n
+
+
+def run_tmkt_trial(
+    master_cfg: MasterConfig,
+    slave_cfg: SlaveConfig,
+    therapist: SimulatedTherapist,
+    duration_s: float,
+    record: Callable[[tuple[float, ...]], None],
+    *,
+    realtime: bool = False,
+) -> tuple[MasterSide, SlaveSide]:
+    """One TMKT trial: the therapist on the master, the slave following through the link.
+
+    Both sides run in this process on one clock over the in-memory lockstep link (or the
+    real-time one), with the impairments of their link configs.
+
+    Args:
+        master_cfg: the master config (the command direction's impairment).
+        slave_cfg: the slave config (mode set to ``tmkt``; the feedback direction's impairment).
+        therapist: the participant's trial.
+        duration_s: simulated length [s].
+        record: called with each tick's row, in :data:`TMKT_COLUMNS` order.
+        realtime: tick against the wall clock.
+
+    Returns:
+        The master and slave sides after the run (their signal tables, statistics).
+    """
+    reference = therapist.reference
+    therapist.reset()
+    m_time = MASTER_COLUMNS.index("time_s")
+    m_hand = MASTER_COLUMNS.index("hand_force_n")
+    m_kept = [MASTER_COLUMNS.index(c) for c in _MASTER_KEPT]
+
+    def on_tick(tick: int, master: MasterSide, slave: SlaveSide) -> None:
+        srow = slave.table.data[slave.table.rows - 1].tolist()
+        mrow = master.table.data[master.table.rows - 1].tolist()
+        t_op = mrow[m_time]
+        record(
+            (
+                *srow,
+                mrow[m_hand],
+                reference.position_m(t_op),
+                reference.velocity_m_s(t_op),
+                slave.station.sim.patient_force_n,
+                *(mrow[i] for i in m_kept),
+            )
+        )
+
+    result = run_pair(
+        master_cfg,
+        tmkt_config(slave_cfg),
+        therapist,
+        duration_s,
+        "realtime" if realtime else "lockstep",
+        on_tick=on_tick,
+    )
+    return result.master, result.slave
+
+
+def link_profile(master_cfg: MasterConfig, slave_cfg: SlaveConfig) -> dict[str, Any]:
+    """Both directions' impairments, as recorded in an episode's metadata."""
+    return {
+        "command": dataclasses.asdict(master_cfg.link.impairment),
+        "feedback": dataclasses.asdict(slave_cfg.link.impairment),
+    }
+
+
+def session_config(master_cfg: MasterConfig, slave_cfg: SlaveConfig) -> dict[str, Any]:
+    """The full configuration of a session as a JSON object (for the episodes' metadata)."""
+    out: dict[str, Any] = _jsonable(
+        {"master": dataclasses.asdict(master_cfg), "slave": dataclasses.asdict(slave_cfg)}
+    )
+    return out
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, str | int | float | bool) or value is None:
+        return value
+    return str(value)
+
+
+def run_tmkt_trial_processes(
+    master_config: str | None,
+    slave_config: str | None,
+    participant: int,
+    trial: int,
+    duration_s: float,
+    seed: int,
+    work_dir: Path,
+    reference: ReferenceTrajectory,
+    patient: PatientConfig,
+    record: Callable[[tuple[float, ...]], None],
+    *,
+    start_timeout_s: float = 60.0,
+) -> int:
+    """One real-time TMKT trial over two processes (``telerehab slave`` and ``telerehab master``).
+
+    The slave starts first and serves the master when it comes; the master runs the trial for
+    ``duration_s`` and exits; the slave is then stopped (SIGINT, a clean stop). The episode is
+    the slave's rows from the first command it accepted, with the master's columns resampled
+    onto the slave's wall-clock timestamps (linear interpolation; ``master_wall_time_s`` says
+    when the master's row was); the patient force is computed from the drawer opening and the
+    patient config.
+
+    Args:
+        master_config: the master's TOML (None: built-in defaults, connecting to
+            tcp/127.0.0.1:7447).
+        slave_config: the slave's TOML (None: built-in defaults, listening there).
+        participant: participant number.
+        trial: trial number.
+        duration_s: the master's run [s].
+        seed: the session seed (both sides).
+        work_dir: where the two processes write their signals.
+        reference: the participant's reference (for the ``reference_*`` columns).
+        patient: the slave's patient config (for ``patient_force_n``).
+        record: called with each row, in :data:`TMKT_COLUMNS` order.
+        start_timeout_s: how long to wait for each process [s] beyond the trial.
+
+    Returns:
+        Rows recorded.
+
+    Raises:
+        TransportError: a process failed (its last output is in the message).
+    """
+    work_dir.mkdir(parents=True, exist_ok=True)
+
+    def argv(role: str, cfg: str | None, extra: list[str]) -> list[str]:
+        base = [
+            sys.executable,
+            "-m",
+            "telerehab.cli",
+            role,
+            "--clock",
+            "realtime",
+            "--seed",
+            str(seed),
+            "--out",
+            str(work_dir / role),
+            *extra,
+        ]
+        return base + (["--config", cfg] if cfg else [])
+
+    slave = subprocess.Popen(
+        argv("slave", slave_config, []), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    try:
+        master = subprocess.run(
+            argv(
+                "master",
+                master_config,
+                [
+                    "--duration-s",
+                    str(duration_s),
+                    "--participant",
+                    str(participant),
+                    "--trial",
+                    str(trial),
+                ],
+            ),
+            capture_output=True,
+            text=True,
+            timeout=duration_s + start_timeout_s,
+            check=False,
+        )
+    except subprocess.TimeoutExpired as exc:
+        slave.kill()
+        slave.communicate()
+        raise TransportError(f"master process did not finish in {exc.timeout:.0f} s") from exc
+    finally:
+        if slave.poll() is None:
+            slave.send_signal(signal.SIGINT)
+    try:
+        slave_out, _ = slave.communicate(timeout=start_timeout_s)
+    except subprocess.TimeoutExpired:
+        slave.kill()
+        slave_out, _ = slave.communicate()
+    if master.returncode != 0 or slave.returncode not in (0, -signal.SIGINT, 130):
+        tail = (master.stderr or master.stdout or slave_out or "").strip().splitlines()[-3:]
+        raise TransportError(
+            f"TMKT trial over two processes failed (master exit {master.returncode}, slave "
+            f"exit {slave.returncode}): {' | '.join(tail)}"
+        )
+    s = np.load(work_dir / "slave" / "slave.npz")
+    m = np.load(work_dir / "master" / "master.npz")
+    accepted = s["accepted"]
+    first = int(np.argmax(accepted > 0)) if np.any(accepted > 0) else accepted.size
+    s_wall = s["wall_time_s"][first:]
+    m_wall = m["wall_time_s"]
+    m_cols = {c: np.interp(s_wall, m_wall, m[c]) for c in MASTER_COLUMNS if c != "tick"}
+    t_op = m_cols["time_s"]
+    drawer = s["drawer_m"][first:]
+    if patient.enabled:
+        f_patient = patient.stiffness_n_m * (patient.rest_position_m - drawer)
+        f_patient = f_patient + patient.active_effort_n
+    else:
+        f_patient = np.zeros_like(drawer)
+    ref_x = np.array([reference.position_m(t) for t in t_op])
+    ref_v = np.array([reference.velocity_m_s(t) for t in t_op])
+    slave_rows = np.column_stack([s[c][first:] for c in SLAVE_COLUMNS])
+    rows = np.column_stack(
+        [
+            slave_rows,
+            m_cols["hand_force_n"],
+            ref_x,
+            ref_v,
+            f_patient,
+            *(m_cols[c] for c in _MASTER_KEPT),
+        ]
+    )
+    for row in rows.tolist():
+        record(tuple(row))
+    return int(rows.shape[0])
+
+
+def record_trial(
+    dataset: Dataset,
+    master_cfg: MasterConfig,
+    slave_cfg: SlaveConfig,
+    participant: int,
+    modality: Modality,
+    trial: int,
+    duration_s: float,
+    *,
+    realtime: bool = False,
+    processes: bool = False,
+    master_config: str | None = None,
+    slave_config: str | None = None,
+) -> EpisodeInfo:
+    """Run one demonstration trial and record it as an episode of ``dataset``.
+
+    Rows are streamed to the recorder as the trial runs (a kill loses at most its last
+    chunks, see :class:`telerehab.data.recorder.EpisodeRecorder`); a trial that raises is
+    marked incomplete.
+
+    Args:
+        dataset: where to record.
+        master_cfg: the therapist population, the seed, the master and command link.
+        slave_cfg: the patient's side and the feedback link.
+        participant: participant number.
+        modality: ``"rmkt"`` or ``"tmkt"``.
+        trial: trial number.
+        duration_s: simulated length [s].
+        realtime: tick against the wall clock.
+        processes: TMKT over two real-time processes (:func:`run_tmkt_trial_processes`,
+            with ``master_config`` and ``slave_config``); RMKT has no link and runs here.
+        master_config: the master's TOML path for ``processes``.
+        slave_config: the slave's TOML path for ``processes``.
+
+    Returns:
+        The finished episode's metadata.
+    """
+    therapist = build_therapist(master_cfg, participant=participant, trial=trial)
+    meta = EpisodeMeta(
+        participant=participant,
+        modality=modality,
+        trial=trial,
+        control_period_s=slave_cfg.sim.timestep_s,
+        seed=master_cfg.seed,
+        link_profile=link_profile(master_cfg, slave_cfg)
+        if modality == "tmkt"
+        else {"link": "none"},
+        config=session_config(master_cfg, slave_cfg),
+    )
+    rec: EpisodeRecorder
+    with dataset.begin_episode(meta, COLUMNS[modality]) as rec:
+        if modality == "rmkt":
+            run_rmkt_trial(slave_cfg, therapist, duration_s, rec.append_row, realtime=realtime)
+        elif processes:
+            with tempfile.TemporaryDirectory(prefix="telerehab-trial-") as work:
+                run_tmkt_trial_processes(
+                    master_config,
+                    slave_config,
+                    participant,
+                    trial,
+                    duration_s,
+                    master_cfg.seed,
+                    Path(work),
+                    therapist.reference,
+                    slave_cfg.patient,
+                    rec.append_row,
+                )
+        else:
+            run_tmkt_trial(
+                master_cfg, slave_cfg, therapist, duration_s, rec.append_row, realtime=realtime
+            )
+    return dataset.info(rec.episode_id)
+
+
+def record_session(
+    dataset: Dataset,
+    master_cfg: MasterConfig,
+    slave_cfg: SlaveConfig,
+    plan: SessionPlan,
+    *,
+    realtime: bool = False,
+    progress: Callable[[str], None] | None = None,
+    skip: Iterable[tuple[int, Modality, int]] = (),
+    processes: bool = False,
+    master_config: str | None = None,
+    slave_config: str | None = None,
+) -> list[EpisodeInfo]:
+    """Record every trial of ``plan`` into ``dataset``, one episode each.
+
+    Args:
+        dataset: where to record.
+        master_cfg: master config (seed, therapist population).
+        slave_cfg: slave config.
+        plan: participants, trials, modalities, duration.
+        realtime: tick against the wall clock.
+        progress: called after each trial with a short description.
+        skip: (participant, modality, trial) already recorded (a resumed session).
+        processes: TMKT trials over two real-time processes (see :func:`record_trial`).
+        master_config: the master's TOML path for ``processes``.
+        slave_config: the slave's TOML path for ``processes``.
+
+    Returns:
+        The recorded episodes, in order.
+    """
+    done = set(skip)
+    infos = []
+    for participant, modality, trial in plan.trial_keys():
+        if (participant, modality, trial) in done:
+            continue
+        info = record_trial(
+            dataset,
+            master_cfg,
+            slave_cfg,
+            participant,
+            modality,
+            trial,
+            plan.trial_duration_s,
+            realtime=realtime,
+            processes=processes,
+            master_config=master_config,
+            slave_config=slave_config,
+        )
+        infos.append(info)
+        _LOG.info(
+            "episode %s: participant %d %s trial %d (%d rows)",
+            info.episode_id,
+            participant,
+            modality,
+            trial,
+            info.rows,
+        )
+        if progress is not None:
+            progress(f"P{participant} {modality.upper()} trial {trial + 1}")
+    return infos
+
+
+def recorded_keys(infos: Sequence[EpisodeInfo]) -> set[tuple[int, Modality, int]]:
+    """(participant, modality, trial) of the usable (complete or recovered) episodes."""
+    return {
+        (i.meta.participant, i.meta.modality, i.meta.trial)
+        for i in infos
+        if i.status in ("complete", "recovered")
+    }

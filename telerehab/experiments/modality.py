@@ -1,0 +1,491 @@
+"""The RMKT-vs-TMKT experiment of seed 003: demonstrations, skills, imitation, report."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
+
+import numpy as np
+from scipy import stats
+
+from telerehab.config.master import MasterConfig
+from telerehab.config.slave import SlaveConfig
+from telerehab.data import Dataset, EpisodeInfo
+from telerehab.errors import ConfigError
+from telerehab.experiments import figures
+from telerehab.experiments.demonstrations import (
+    MODALITIES,
+    Modality,
+    SessionPlan,
+    record_session,
+)
+from telerehab.experiments.imitation import ImitationResult, run_imitation
+from telerehab.learning.skill import (
+    Demonstration,
+    LearnConfig,
+    Skill,
+    demonstration_from_arrays,
+    learn_skill,
+    save_skill,
+)
+from telerehab.teleop.session import build_therapist
+
+if TYPE_CHECKING:
+    from telerehab.viz import Sink
+
+_LOG = logging.getLogger(__name__)
+
+PAPER_TABLE: Final = {
+    # seed 003 Fig. 7c: mean, max, min GMR output variance per participant and modality (the
+    # paper labels them mm/s; they are variances of a velocity in mm/s, i.e. (mm/s)²).
+    (1, "rmkt"): (273.4, 781.1, 56.3),
+    (1, "tmkt"): (223.1, 530.5, 62.2),
+    (2, "rmkt"): (151.5, 714.6, 75.2),
+    (2, "tmkt"): (686.8, 1468.8, 215.1),
+    (3, "rmkt"): (170.5, 760.3, 44.0),
+    (3, "tmkt"): (596.8, 1444.2, 63.8),
+    (4, "rmkt"): (258.9, 660.3, 72.8),
+    (4, "tmkt"): (489.1, 1281.6, 166.2),
+}
+PAPER_P_VALUE: Final = 0.0348
+_MM2: Final = 1e6  # (m/s)² → (mm/s)²
+
+
+@dataclass(frozen=True, slots=True)
+class ModalityConfig:
+    """What the modality experiment runs.
+
+    Attributes:
+        participants: number of simulated participants (numbered 1 … N).
+        trials: demonstrations per participant and modality (seed 003: 5).
+        seed: the experiment's seed (participants, references, noise, links, fits).
+        trial_duration_s: length of each demonstration [s].
+        imitation_duration_s: length of each imitation run [s].
+        learn: how the skills are learned.
+    """
+
+    participants: int = 4
+    trials: int = 5
+    seed: int = 0
+    trial_duration_s: float = 10.0
+    imitation_duration_s: float = 12.0
+    learn: LearnConfig = field(default_factory=LearnConfig)
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.participants <= 100:
+            raise ConfigError(f"participants = {self.participants}: need 1 … 100")
+        if not 1 <= self.trials <= 100:
+            raise ConfigError(f"trials = {self.trials}: need 1 … 100")
+        if not (
+            math.isfinite(self.imitation_duration_s) and 2.0 <= self.imitation_duration_s <= 600
+        ):
+            raise ConfigError(f"imitation_duration_s = {self.imitation_duration_s}: need 2 … 600 s")
+
+    def plan(self) -> SessionPlan:
+        """The demonstration session: participants 1 … N, both modalities."""
+        return SessionPlan(
+            participants=tuple(range(1, self.participants + 1)),
+            trials=self.trials,
+            modalities=MODALITIES,
+            trial_duration_s=self.trial_duration_s,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class CellResult:
+    """One participant × modality: the demonstrations, the skill, the imitation."""
+
+    participant: int
+    modality: Modality
+    demos: list[Demonstration]
+    skill: Skill
+    imitation: ImitationResult
+    model_path: Path
+
+
+Progress = Callable[[str], None]
+
+
+def demonstrations_of(
+    dataset: Dataset, infos: list[EpisodeInfo], cfg: LearnConfig
+) -> list[Demonstration]:
+    """The slave's position and velocity of each episode, prepared for learning."""
+    demos = []
+    for info in infos:
+        ep = dataset.load(info.episode_id)
+        demos.append(
+            demonstration_from_arrays(
+                ep.column("time_s"),
+                ep.column("s_m"),
+                ep.column("sd_m_s"),
+                cfg,
+                source=str(dataset.episode_dir(info.episode_id)),
+            )
+        )
+    return demos
+
+
+def run_modality_experiment(
+    out: Path,
+    cfg: ModalityConfig,
+    master_cfg: MasterConfig,
+    slave_cfg: SlaveConfig,
+    *,
+    progress: Progress | None = None,
+    sink: Sink | None = None,
+) -> dict[str, Any]:
+    """Run the whole experiment into ``out`` and return ``report.json``'s content.
+
+    ``out`` gets ``dataset/`` (every demonstration), ``models/`` (one skill per participant
+    and modality), ``imitation/`` (each run's signals), ``figures/``, ``report.json`` and
+    ``report.md``. Everything is seeded: the same config gives the same ``report.json``.
+
+    Args:
+        out: the run folder (created; must not hold a dataset already).
+        cfg: participants, trials, durations, learning settings, seed.
+        master_cfg: the master/therapist config (its seed is replaced by ``cfg.seed``).
+        slave_cfg: the slave config.
+        progress: called after each step with a short description.
+        sink: where to log the recording (None: no recording).
+
+    Returns:
+        The report (also written to ``report.json``).
+    """
+    import dataclasses
+
+    master_cfg = dataclasses.replace(master_cfg, seed=cfg.seed)
+    slave_cfg = dataclasses.replace(slave_cfg, seed=cfg.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    for sub in ("models", "imitation", "figures"):
+        (out / sub).mkdir(exist_ok=True)
+    dataset = Dataset.create(out / "dataset")
+    note = progress or (lambda _msg: None)
+    infos = record_session(dataset, master_cfg, slave_cfg, cfg.plan(), progress=note)
+    if sink is not None:
+        _log_demonstrations(sink, dataset, infos)
+    cells: list[CellResult] = []
+    for participant in range(1, cfg.participants + 1):
+        for modality in MODALITIES:
+            mine = [
+                i
+                for i in infos
+                if i.meta.participant == participant and i.meta.modality == modality
+            ]
+            demos = demonstrations_of(dataset, mine, cfg.learn)
+            skill = learn_skill(
+                demos,
+                cfg.learn,
+                metadata={
+                    "participant": participant,
+                    "modality": modality,
+                    "seed": cfg.seed,
+                    "dataset": "dataset",
+                    "episodes": [i.episode_id for i in mine],
+                },
+            )
+            model_path = save_skill(out / "models" / f"p{participant}_{modality}.npz", skill)
+            note(
+                f"P{participant} {modality.upper()} learned (K = {skill.state_model.n_components})"
+            )
+            result = run_imitation(slave_cfg, skill, cfg.imitation_duration_s)
+            result.table.save_npz(
+                out / "imitation" / f"p{participant}_{modality}.npz",
+                {
+                    "participant": participant,
+                    "modality": modality,
+                    "model": model_path.name,
+                    **result.summary(),
+                },
+            )
+            note(f"P{participant} {modality.upper()} imitated")
+            cell = CellResult(participant, modality, demos, skill, result, model_path)
+            cells.append(cell)
+            if sink is not None:
+                _log_cell(sink, cell)
+    report = build_report(cfg, cells)
+    _write_figures(out / "figures", cfg, master_cfg, cells)
+    (out / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    (out / "report.md").write_text(report_markdown(report))
+    return report
+
+
+def _log_demonstrations(sink: Sink, dataset: Dataset, infos: list[EpisodeInfo]) -> None:
+    for info in infos:
+        ep = dataset.load(info.episode_id)
+        m = info.meta
+        sink.log_signals(
+            f"demonstrations/p{m.participant}/{m.modality}/trial{m.trial + 1}",
+            {
+                c: ep.column(c)
+                for c in (
+                    "s_m",
+                    "sd_m_s",
+                    "force_n",
+                    "drawer_m",
+                    "hand_force_n",
+                    "reference_m",
+                    "patient_force_n",
+                )
+            },
+            time_s=ep.column("time_s"),
+            tick=ep.column("tick"),
+        )
+
+
+def _log_cell(sink: Sink, cell: CellResult) -> None:
+    base = f"learning/p{cell.participant}/{cell.modality}"
+    sink.log_demonstrations(
+        f"{base}/demonstrations", [(d.position_m, d.velocity_m_s) for d in cell.demos]
+    )
+    model = cell.skill.state_model
+    sink.log_gmm(f"{base}/gmm", model.means, model.covariances)
+    x, mean, var = _gmr_curve(cell)
+    sink.log_gmr_band(f"{base}/gmr", x, mean, var)
+    table = cell.imitation.table
+    sink.log_signals(
+        f"imitation/p{cell.participant}/{cell.modality}",
+        {
+            c: table.column(c)
+            for c in (
+                "s_m",
+                "sd_m_s",
+                "cmd_velocity_m_s",
+                "gmr_variance_m2_s2",
+                "force_n",
+                "end_stop_force_n",
+            )
+        },
+        time_s=table.column("time_s"),
+        tick=table.column("tick"),
+    )
+    sink.log_demonstrations(f"{base}/imitation", [(table.column("s_m"), table.column("sd_m_s"))])
+
+
+def _gmr_curve(cell: CellResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lo = min(float(d.position_m.min()) for d in cell.demos)
+    hi = max(float(d.position_m.max()) for d in cell.demos)
+    x = np.linspace(lo, hi, 200)
+    mean, cov = cell.skill.gmr.predict(x[:, None])
+    return x, mean[:, 0], cov[:, 0, 0]
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def build_report(cfg: ModalityConfig, cells: list[CellResult]) -> dict[str, Any]:
+    """``report.json``: the Fig. 7c table, the t-test, the imitation outcomes (no wall times)."""
+    table = [
+        {
+            "participant": c.participant,
+            "modality": c.modality,
+            "var_mean": c.imitation.var_mean_m2_s2 * _MM2,
+            "var_max": c.imitation.var_max_m2_s2 * _MM2,
+            "var_min": c.imitation.var_min_m2_s2 * _MM2,
+        }
+        for c in cells
+    ]
+    means = {m: [r["var_mean"] for r in table if r["modality"] == m] for m in MODALITIES}
+    t_test: dict[str, Any] = {
+        "variant": "Student's two-sample t-test, equal variances (scipy.stats.ttest_ind)",
+        "samples": "per-participant mean GMR variance, RMKT against TMKT",
+        "statistic": None,
+        "p_value": None,
+    }
+    if cfg.participants >= 2:
+        res = stats.ttest_ind(means["rmkt"], means["tmkt"], equal_var=True)
+        paired = stats.ttest_rel(means["rmkt"], means["tmkt"])
+        t_test.update(
+            statistic=_finite(float(res.statistic)),
+            p_value=_finite(float(res.pvalue)),
+            df=float(res.df),
+            paired_statistic=_finite(float(paired.statistic)),
+            paired_p_value=_finite(float(paired.pvalue)),
+        )
+    imitation = [
+        {
+            "participant": c.participant,
+            "modality": c.modality,
+            "final_position_m": c.imitation.final_position_m,
+            "goal_m": c.imitation.goal_m,
+            "overshoot_m": c.imitation.overshoot_m,
+            "reached": c.imitation.reached,
+            "rest_speed_m_s": c.imitation.rest_speed_m_s,
+            "end_stop_force_n": c.imitation.end_stop_force_n,
+            "peak_force_n": c.imitation.peak_force_n,
+            "settle_time_s": _finite(c.imitation.settle_time_s),
+            "out_of_distribution_ticks": c.imitation.out_of_distribution_ticks,
+            "n_components": c.skill.state_model.n_components,
+            "model": f"models/{c.model_path.name}",
+        }
+        for c in cells
+    ]
+    return {
+        "experiment": "modality",
+        "seed": cfg.seed,
+        "participants": cfg.participants,
+        "trials": cfg.trials,
+        "table_unit": "(mm/s)^2",
+        "table": table,
+        "t_test": t_test,
+        "imitation": imitation,
+        "all_reached": all(r["reached"] for r in imitation),
+    }
+
+
+def _write_figures(
+    folder: Path, cfg: ModalityConfig, master_cfg: MasterConfig, cells: list[CellResult]
+) -> None:
+    for modality in MODALITIES:
+        panels = []
+        tpanels = []
+        for c in (c for c in cells if c.modality == modality):
+            reference = build_therapist(master_cfg, participant=c.participant).reference
+            grid = np.arange(0.0, reference.end_s, 0.01)
+            rx, rv = reference.sample(grid)
+            table = c.imitation.table
+            panels.append(
+                figures.PhasePlot(
+                    title=f"Participant {c.participant}",
+                    demos=[(d.position_m, d.velocity_m_s) for d in c.demos],
+                    imitation=(table.column("s_m"), table.column("sd_m_s")),
+                    reference=(rx, rv),
+                    gmr=_gmr_curve(c),
+                )
+            )
+            t_end = max(float(d.time_s[-1]) for d in c.demos)
+            tq = np.linspace(0.0, t_end, 200)
+            tm, tc = c.skill.time_gmr.predict(tq[:, None])
+            tpanels.append(
+                (
+                    f"Participant {c.participant}",
+                    [(d.time_s, d.position_m) for d in c.demos],
+                    (tq, tm[:, 0], tc[:, 0, 0]),
+                )
+            )
+        figures.phase_figure(
+            folder / f"fig7_{modality}.png",
+            panels,
+            f"{modality.upper()}: demonstrations, GMR and imitation",
+        )
+        figures.time_figure(
+            folder / f"time_gmr_{modality}.png",
+            tpanels,
+            f"{modality.upper()}: time-based GMM/GMR (seed 000)",
+        )
+    groups = {
+        m.upper(): [c.imitation.var_mean_m2_s2 * _MM2 for c in cells if c.modality == m]
+        for m in MODALITIES
+    }
+    figures.box_figure(
+        folder / "fig8_boxplot.png",
+        groups,
+        "mean GMR variance [(mm/s)²]",
+        "Average GMR variance per participant",
+    )
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def _direction_sentence(mean_r: float, mean_t: float, p_value: float | None) -> str:
+    more = "TMKT" if mean_t > mean_r else "RMKT"
+    ratio = max(mean_t, mean_r) / max(min(mean_t, mean_r), 1e-12)
+    if p_value is None:
+        return (
+            f"Here {more} demonstrations vary more ({ratio:.1f}×); no t-test with one participant."
+        )
+    verdict = "significant" if p_value < 0.05 else "not significant"
+    return (
+        f"Here {more} demonstrations vary more ({ratio:.1f}× the other's mean variance); the "
+        f"difference is {verdict} at the 5 % level (p = {p_value:.4f})."
+    )
+
+
+def report_markdown(report: dict[str, Any]) -> str:
+    """``report.md``: the tables with the paper's numbers beside ours, and what they show."""
+    lines = [
+        "# RMKT vs TMKT (seed 003, sections VI–VII)",
+        "",
+        f"Seed {report['seed']}, {report['participants']} simulated participants × "
+        f"{report['trials']} demonstrations per modality; one skill (state-based GMM/GMR with "
+        "the goal-stable policy) per participant and modality; one imitation run each.",
+        "",
+        "## GMR output variance during imitation (Fig. 7c)",
+        "",
+        "Variance of the GMR velocity along each imitation run (from the start to the first "
+        "arrival within 1 mm of the goal), in (mm/s)². The paper labels its values mm/s; they "
+        "are variances of a velocity in mm/s.",
+        "",
+        "| participant | modality | mean | max | min | paper mean | paper max | paper min |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in report["table"]:
+        paper = PAPER_TABLE.get((row["participant"], row["modality"]))
+        pm = [_fmt(v) for v in paper] if paper else ["–"] * 3
+        lines.append(
+            f"| {row['participant']} | {row['modality'].upper()} | {row['var_mean']:.1f} | "
+            f"{row['var_max']:.1f} | {row['var_min']:.1f} | {' | '.join(pm)} |"
+        )
+    tt = report["t_test"]
+    lines += [
+        "",
+        "## Student's t-test between the modalities (Fig. 8)",
+        "",
+        f"{tt['variant']} on the {tt['samples']}: t = {_fmt(tt['statistic'], 3)}, "
+        f"p = {_fmt(tt['p_value'], 4)} (paper: p = {PAPER_P_VALUE}). "
+        f"Paired (same participants) for reference: t = {_fmt(tt.get('paired_statistic'), 3)}, "
+        f"p = {_fmt(tt.get('paired_p_value'), 4)}.",
+        "",
+        "Why this variant: the paper names Student's t-test on the average variances; applied to "
+        "its own Fig. 7c means, the equal-variance two-sample test gives p = 0.0348 exactly (the "
+        "paired test gives 0.113 and Welch's 0.060), so this is the one it used.",
+        "",
+        "## Imitation: the slave alone, patient spring on",
+        "",
+        "Reached = within 5 mm of the demonstrated mean final position, never past it by more "
+        "than 5 mm, slower than 1 mm/s over the last second, end stop pressed with at most 5 N.",
+        "",
+        "| participant | modality | goal [mm] | final [mm] | overshoot [mm] | rest speed [mm/s] "
+        "| end stop [N] | settle [s] | reached |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["imitation"]:
+        lines.append(
+            f"| {r['participant']} | {r['modality'].upper()} | {1e3 * r['goal_m']:.1f} | "
+            f"{1e3 * r['final_position_m']:.1f} | {1e3 * r['overshoot_m']:.2f} | "
+            f"{1e3 * r['rest_speed_m_s']:.3f} | {r['end_stop_force_n']:.2f} | "
+            f"{_fmt(r['settle_time_s'], 2)} | {'yes' if r['reached'] else 'NO'} |"
+        )
+    ours = {m: [r["var_mean"] for r in report["table"] if r["modality"] == m] for m in MODALITIES}
+    mean_r = float(np.mean(ours["rmkt"]))
+    mean_t = float(np.mean(ours["tmkt"]))
+    lines += [
+        "",
+        "## Against the paper",
+        "",
+        f"- Mean over participants of the mean variance: RMKT {mean_r:.1f}, TMKT {mean_t:.1f} "
+        "(mm/s)²; paper RMKT 213.6, TMKT 498.9.",
+        "- Our variances are lower than the paper's: the simulated therapists are steadier than "
+        "people (their trial-to-trial variation is a few per cent of their parameters), the "
+        "simulated drawer has no stick-slip, and the GMR here uses the full conditional "
+        "covariance of the mixture on demonstrations cut to the motion.",
+        f"- {_direction_sentence(mean_r, mean_t, tt['p_value'])} The paper found TMKT less "
+        "consistent for three of its four participants (p = 0.0348). In the simulation the "
+        "same participant gives both modalities; only the path differs: the master's inertia, "
+        "the force filter, the slave's velocity tracking and the display through the link. "
+        "The paper's participants also lacked co-location, which the simulation does not model.",
+        "- The imitation ends at the demonstrated goal by construction (the stable blend of "
+        "`telerehab.learning.stable_velocity_policy`); the paper's plain GMR has no attractor.",
+        "",
+        "Figures: `figures/fig7_rmkt.png`, `figures/fig7_tmkt.png` (velocity–position), "
+        "`figures/fig8_boxplot.png`, `figures/time_gmr_*.png` (time-based GMR).",
+        "",
+    ]
+    return "\n".join(lines)
