@@ -145,6 +145,7 @@ class SlaveStation:
         velocity_cmd_m_s: float = 0.0,
         hand_force_world_n: F64 | None = None,
         position_cmd_m: float | None = None,
+        assist_force_n: float = 0.0,
     ) -> StationState:
         """Run one control period and step the physics.
 
@@ -153,6 +154,9 @@ class SlaveStation:
             hand_force_world_n: the simulated therapist's hand force on the handle (RMKT), (3,) [N].
             position_cmd_m: TMKT input: desired position along the axis [m]; when None the
                 reference integrates the velocity.
+            assist_force_n: a force the robot itself applies along the task axis [N] (seed 002
+                reproduction): added to the measured force fed to the impedance, so the arm
+                moves as if a therapist pushed with it; the wrist sensor does not see it.
 
         Returns:
             The applied state of this tick.
@@ -192,7 +196,7 @@ class SlaveStation:
         guard.fill(0.0)
         safety = self.safety
         safety.joint_guard_accel(q, qd, guard, t)
-        f_fed = f_axis if self._feed_force else 0.0
+        f_fed = f_axis + assist_force_n if self._feed_force else 0.0
         controller = self.controller
         out = controller.compute(
             q, qd, s_ref, sd_ref, sdd_ref, f_fed, guard, force_world, torque_world
