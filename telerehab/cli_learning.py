@@ -214,7 +214,41 @@ def run_modality(args: argparse.Namespace, participants: int, trials: int, out: 
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
+    if args.experiment == "assist":
+        return run_assist(args)
     return run_modality(args, args.participants, args.trials, Path(args.out))
+
+
+def run_assist(args: argparse.Namespace) -> int:
+    """Run the seed 002 assist experiment; print the figures and where the results are."""
+    from telerehab.config.slave import SlaveConfig, load_slave_config
+    from telerehab.experiments.assist import AssistConfig, run_assist_experiment
+
+    scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
+    cfg = AssistConfig(
+        assisted=args.assisted, unassisted=args.unassisted, runs=args.runs, seed=args.seed
+    )
+    out = Path(args.out)
+    rrd = out / "recording.rrd"
+    spec = args.rerun if args.rerun != "save" else f"save={rrd}"
+    steps = cfg.assisted + cfg.unassisted + 2 * cfg.runs
+    with (
+        _sink(spec, f"assist-{args.seed}") as sink,
+        _progress_bar(steps, "assist", not args.quiet) as bar,
+    ):
+        report = run_assist_experiment(out, cfg, scfg, sink=sink, progress=_stepper(bar))
+    for name in ("plain", "improved"):
+        r = report[name]
+        print(
+            f"{name}: MAE {r['mae_n']:.3f} N, AE_max {r['ae_max_n']:.3f} N, rho {r['rho']:.3f}; "
+            f"goal reached in {sum(x['reached'] for x in r['runs'])}/{len(r['runs'])} runs; "
+            f"max assistive force {r['max_assist_force_n']:.1f} N"
+        )
+    print("seed 002: MAE 1.8763 N, AE_max 8.012 N, rho 0.4034")
+    print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
+    if spec.startswith("save="):
+        print(f"recording: {rrd}")
+    return 0 if report["improved"]["all_reached"] else 3
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -296,3 +330,14 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     mod.add_argument("--rerun", default="save", help="as for `telerehab demo`")
     _add_common(mod)
     mod.set_defaults(func=_cmd_experiment)
+    assist = exp_sub.add_parser(
+        "assist", help="seed 002: per-Gaussian assistive stiffness, the robot assisting alone"
+    )
+    assist.add_argument("--seed", type=int, default=0)
+    assist.add_argument("--out", required=True, help="run folder")
+    assist.add_argument("--assisted", type=int, default=3, help="assisted demonstrations")
+    assist.add_argument("--unassisted", type=int, default=3, help="unassisted demonstrations")
+    assist.add_argument("--runs", type=int, default=3, help="robot-assisted reproductions")
+    assist.add_argument("--rerun", default="save", help="as for `telerehab demo`")
+    _add_common(assist)
+    assist.set_defaults(func=_cmd_experiment)

@@ -22,7 +22,7 @@ from telerehab.config.slave import PatientConfig, SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
 from telerehab.data.recorder import EpisodeRecorder
 from telerehab.errors import ConfigError, TransportError
-from telerehab.humans.operator import OperatorView
+from telerehab.humans.operator import Operator, OperatorView
 from telerehab.humans.reference import ReferenceTrajectory
 from telerehab.humans.therapist import SimulatedTherapist
 from telerehab.station import SlaveStation
@@ -123,20 +123,28 @@ def tmkt_config(slave_cfg: SlaveConfig) -> SlaveConfig:
 
 def run_rmkt_trial(
     slave_cfg: SlaveConfig,
-    therapist: SimulatedTherapist,
+    operator: Operator,
     duration_s: float,
     record: Callable[[tuple[float, ...]], None],
     *,
     realtime: bool = False,
+    reference: ReferenceTrajectory | None = None,
+    assist: Callable[[float], float] | None = None,
+    extra: Callable[[], tuple[float, ...]] | None = None,
 ) -> int:
-    """One RMKT trial: the therapist's hand on the slave's handle, seeing the drawer directly.
+    """One RMKT trial: the operator's hand on the slave's handle, seeing the drawer directly.
 
     Args:
         slave_cfg: the slave config (its controller mode is set to ``rmkt_impedance``).
-        therapist: the participant's trial.
+        operator: who holds the handle (a simulated therapist, or None-like operators that
+            push nothing); reset before the trial.
         duration_s: simulated length [s].
-        record: called with each tick's row, in :data:`RMKT_COLUMNS` order.
+        record: called with each tick's row, in :data:`RMKT_COLUMNS` order (then ``extra``).
         realtime: tick against the wall clock (1 kHz) instead of as fast as possible.
+        reference: the reference shown to the operator (``reference_*`` columns; NaN if None).
+        assist: the robot's own assistive force along the axis from the grip position
+            [m] → [N] (seed 002 reproduction; see ``SlaveStation.tick``).
+        extra: values appended to each row after the tick (e.g. the operator's phase).
 
     Returns:
         Ticks run.
@@ -149,37 +157,38 @@ def run_rmkt_trial(
     n = round(duration_s / dt)
     axis = station.task.axis_world
     push = np.zeros(3)
-    reference = therapist.reference
-    therapist.reset()
+    operator.reset()
     x = v = seen = 0.0
     sim = station.sim
+    nan = math.nan
     for tick in range(n):
         clock.wait(tick)
         t = tick * dt
-        f = therapist.hand_force_n(OperatorView(t, x, v, seen))
+        f = operator.hand_force_n(OperatorView(t, x, v, seen))
         np.multiply(axis, f, out=push)
-        s = station.tick(hand_force_world_n=push)
-        x, v, seen = s.s_m, s.sd_m_s, s.drawer_m
-        record(
-            (
-                float(tick),
-                s.time_s,
-                time.time_ns() * 1e-9,
-                s.s_m,
-                s.sd_m_s,
-                s.s_ref_m,
-                s.sd_ref_m_s,
-                s.force_n,
-                s.drawer_m,
-                s.error_m,
-                s.off_axis_m,
-                1.0 if s.limits_active else 0.0,
-                f,
-                reference.position_m(t),
-                reference.velocity_m_s(t),
-                sim.patient_force_n,
-            )
+        s = station.tick(
+            hand_force_world_n=push, assist_force_n=0.0 if assist is None else assist(x)
         )
+        x, v, seen = s.s_m, s.sd_m_s, s.drawer_m
+        row = (
+            float(tick),
+            s.time_s,
+            time.time_ns() * 1e-9,
+            s.s_m,
+            s.sd_m_s,
+            s.s_ref_m,
+            s.sd_ref_m_s,
+            s.force_n,
+            s.drawer_m,
+            s.error_m,
+            s.off_axis_m,
+            1.0 if s.limits_active else 0.0,
+            f,
+            nan if reference is None else reference.position_m(t),
+            nan if reference is None else reference.velocity_m_s(t),
+            sim.patient_force_n,
+        )
+        record(row if extra is None else row + extra())
     return n
 
 
@@ -373,11 +382,14 @@ def run_tmkt_trial_processes(
     m = np.load(work_dir / "master" / "master.npz")
     accepted = s["accepted"]
     first = int(np.argmax(accepted > 0)) if np.any(accepted > 0) else accepted.size
-    s_wall = s["wall_time_s"][first:]
     m_wall = m["wall_time_s"]
+    # The slave's rows while the master ran: from its first accepted command to the master's
+    # last row (after that the slave holds, waiting for a master).
+    last = max(first, int(np.searchsorted(s["wall_time_s"], m_wall[-1], side="right")))
+    s_wall = s["wall_time_s"][first:last]
     m_cols = {c: np.interp(s_wall, m_wall, m[c]) for c in MASTER_COLUMNS if c != "tick"}
     t_op = m_cols["time_s"]
-    drawer = s["drawer_m"][first:]
+    drawer = s["drawer_m"][first:last]
     if patient.enabled:
         f_patient = patient.stiffness_n_m * (patient.rest_position_m - drawer)
         f_patient = f_patient + patient.active_effort_n
@@ -385,7 +397,7 @@ def run_tmkt_trial_processes(
         f_patient = np.zeros_like(drawer)
     ref_x = np.array([reference.position_m(t) for t in t_op])
     ref_v = np.array([reference.velocity_m_s(t) for t in t_op])
-    slave_rows = np.column_stack([s[c][first:] for c in SLAVE_COLUMNS])
+    slave_rows = np.column_stack([s[c][first:last] for c in SLAVE_COLUMNS])
     rows = np.column_stack(
         [
             slave_rows,
@@ -453,7 +465,10 @@ def record_trial(
     rec: EpisodeRecorder
     with dataset.begin_episode(meta, COLUMNS[modality]) as rec:
         if modality == "rmkt":
-            run_rmkt_trial(slave_cfg, therapist, duration_s, rec.append_row, realtime=realtime)
+            run_rmkt_trial(
+                slave_cfg, therapist, duration_s, rec.append_row, realtime=realtime,
+                reference=therapist.reference,
+            )
         elif processes:
             with tempfile.TemporaryDirectory(prefix="telerehab-trial-") as work:
                 run_tmkt_trial_processes(

@@ -144,3 +144,65 @@ def time_figure(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def components_figure(
+    path: Path, positions_m: Sequence[F64], priors: F64, means_m: F64, variances_m2: F64
+) -> Path:
+    """The 1-D GMM over the grip position against the data (seed 002 Fig. 6), in mm."""
+    fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    data = np.concatenate([np.asarray(x) for x in positions_m])
+    ax.hist(1e3 * data, bins=120, density=True, color="0.8", label="demonstrations")
+    grid = np.linspace(float(data.min()), float(data.max()), 600)
+    total = np.zeros_like(grid)
+    for i, (p, m, v) in enumerate(zip(priors, means_m, variances_m2, strict=True)):
+        dens = p * np.exp(-0.5 * (grid - m) ** 2 / v) / np.sqrt(2 * np.pi * v) / 1e3
+        total += dens
+        ax.plot(1e3 * grid, dens, lw=1.0, label=f"k = {i + 1}" if i < 12 else None)
+    ax.plot(1e3 * grid, total, "k", lw=1.2, label="mixture")
+    ax.set_xlabel("grip position along the drawer [mm]")
+    ax.set_ylabel("density [1/mm]")
+    ax.legend(fontsize=6, ncol=4)
+    ax.set_title("GMM over the demonstrated positions")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def assist_force_figure(path: Path, panels: Sequence[tuple[str, F64, F64, F64]]) -> Path:
+    """Reproduced assistive force and component weights against time (seed 002 Fig. 7)."""
+    fig, axes = plt.subplots(
+        2, len(panels), figsize=(5.0 * len(panels), 5.0), squeeze=False, sharex=True
+    )
+    for j, (title, t, force, weights) in enumerate(panels):
+        axes[0][j].plot(t, force, color="tab:green")
+        axes[0][j].set_title(f"{title}: assistive force")
+        axes[0][j].set_ylabel("f_T [N]")
+        axes[0][j].grid(alpha=0.3)
+        for i in range(weights.shape[1]):
+            axes[1][j].plot(t, weights[:, i], lw=0.9, label=f"k = {i + 1}")
+        axes[1][j].set_ylabel("weight w_i")
+        axes[1][j].set_xlabel("time [s]")
+        axes[1][j].grid(alpha=0.3)
+    axes[1][0].legend(fontsize=6, ncol=4)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def net_force_figure(path: Path, grid_m: F64, curves: Sequence[tuple[str, F64, str]]) -> Path:
+    """Net force against position: unassisted, therapist- and robot-assisted (seed 002 Fig. 8)."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for label, force, style in curves:
+        ax.plot(1e3 * grid_m, force, style, label=label, lw=1.2)
+    ax.set_xlabel("grip position along the drawer [mm]")
+    ax.set_ylabel("net force [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Net force profiles")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -74,3 +74,33 @@ def test_a_bad_plan_is_refused_with_the_field() -> None:
         SessionPlan(participants=(1,), trials=1, modalities=("rmkt", "vr"))  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="trials"):
         SessionPlan(participants=(1,), trials=0)
+
+
+@pytest.mark.slow
+def test_realtime_tmkt_trial_over_two_processes_is_recorded(tmp_path: Path) -> None:
+    from telerehab.cli import main
+    from teleop.procs import free_port, session_name, write_configs
+
+    port = free_port()
+    slave_toml, master_toml = write_configs(
+        tmp_path / "cfg", session_name("rec"), listen=f"tcp/127.0.0.1:{port}",
+        connect=f"tcp/127.0.0.1:{port}",
+    )
+    out = tmp_path / "ds"
+    assert main(["record", "--out", str(out), "--participants", "1", "--trials", "1",
+                 "--modality", "tmkt", "--clock", "realtime", "--duration-s", "9", "--quiet",
+                 "--master-config", str(master_toml), "--slave-config", str(slave_toml)]) == 0
+    dataset = Dataset.open(out)
+    (info,) = dataset.episodes()
+    assert info.status == "complete" and info.columns == TMKT_COLUMNS
+    assert 8.5 <= info.duration_s <= 9.1
+    ep = dataset.load(info.episode_id)
+    assert ep.column("drawer_m")[-1] >= 0.2
+    assert np.all(ep.column("hold") == 0.0)  # the slave followed the master throughout
+    # The master's columns are resampled onto the slave's wall clock: within one tick of it.
+    lag_s = ep.column("wall_time_s") - ep.column("master_wall_time_s")
+    assert np.abs(lag_s).max() <= 2e-3
+    # Resuming the same plan records nothing twice.
+    assert main(["record", "--out", str(out), "--participants", "1", "--trials", "1",
+                 "--modality", "tmkt", "--quiet"]) == 0
+    assert len(Dataset.open(out).episodes()) == 1

@@ -1,0 +1,361 @@
+"""Per-Gaussian assistive stiffness by weighted least squares (seed 002, section II-C).
+
+A GMM over the end-effector position gives each sample n the responsibilities w_i(x_n)
+(eq. 3). With x_f the mean of the demonstration end points, X_n = x_f − x_n and F_n the force
+measured at the wrist, the stiffness of component i along one axis is the WLS estimate
+
+    K_i = (Xᵀ W_i X)⁻¹ Xᵀ W_i F = Σ_n w_in X_n F_n / Σ_n w_in X_n²,
+
+done per axis (no cross-axis coupling, as in the paper), once on the assisted demonstrations
+(K_A) and once on the unassisted ones (K_NA); the therapist's stiffness is K_T = K_A − K_NA
+(eq. 5) and the robot reproduces f_T(x) = Σ_i w_i(x) K_Ti (x_f − x) (eq. 6). That is the
+``plain`` method.
+
+Its weak point (seed 002, section IV): along a component the lever arm x_f − x shrinks towards
+the goal, so a component near the goal has to explain a finite force with a small lever arm and
+gets a very large K, which it then applies over its whole (wide) region. The ``affine`` method
+fixes that at the root: each component fits a local spring with its own offset,
+
+    F ≈ K_i (x_f − x) + c_i     (WLS on [X, 1]),
+
+so a force that does not vanish at the goal costs an offset, not a huge stiffness. K_A and K_NA
+(and their offsets) are fitted this way, K_T = K_A − K_NA, c_T = c_A − c_NA, and physically:
+the therapist assists, so K_T is clipped to >= 0, and the reproduced force is bounded by the
+slave's force limit. The ridge term ``ridge_rel`` keeps a component that saw almost no lever arm
+from producing an unbounded K.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from telerehab import __version__
+from telerehab.errors import ConfigError, ModelFileError
+from telerehab.learning.errors import TrainingDataError
+from telerehab.learning.gmm import GaussianMixtureModel, component_log_densities, fit_gmm
+from telerehab.learning.model_io import load_gmm, save_gmm
+
+F64 = NDArray[np.float64]
+StiffnessMethod = Literal["plain", "affine"]
+METHODS: Final[tuple[StiffnessMethod, ...]] = ("plain", "affine")
+STIFFNESS_KIND: Final = "telerehab.stiffness"
+STIFFNESS_VERSION: Final = 1
+
+
+@dataclass(frozen=True, slots=True)
+class StiffnessConfig:
+    """How the assistive stiffness is learned.
+
+    Attributes:
+        n_components: N_k of the position GMM (seed 002: 12).
+        method: ``plain`` (the paper's eq. 4–6) or ``affine`` (local springs with an offset,
+            K_T >= 0; see the module docstring).
+        ridge_rel: ridge on Xᵀ W X relative to its largest value over components (affine).
+        max_force_n: bound of the reproduced force [N] (the slave's force limit).
+        restarts: EM restarts of the GMM fit.
+        seed: seed of the GMM fit.
+    """
+
+    n_components: int = 12
+    method: StiffnessMethod = "affine"
+    ridge_rel: float = 1e-3
+    max_force_n: float = 60.0
+    restarts: int = 3
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.n_components, int) and 1 <= self.n_components <= 200):
+            raise ConfigError(f"stiffness: n_components = {self.n_components!r}; need 1 … 200")
+        if self.method not in METHODS:
+            raise ConfigError(
+                f"stiffness: method = {self.method!r}; available: {', '.join(METHODS)}"
+            )
+        if not (math.isfinite(self.ridge_rel) and 0.0 <= self.ridge_rel < 1.0):
+            raise ConfigError(f"stiffness: ridge_rel = {self.ridge_rel}; need 0 <= r < 1")
+        if not (math.isfinite(self.max_force_n) and self.max_force_n > 0.0):
+            raise ConfigError(f"stiffness: max_force_n = {self.max_force_n}; need > 0")
+
+
+@dataclass(frozen=True, eq=False)
+class ForceDemo:
+    """One demonstration's samples used for stiffness learning.
+
+    Attributes:
+        position_m: end-effector positions, shape (T, P) [m].
+        force_n: wrist forces on the same axes, shape (T, P) [N].
+        final_m: where the demonstration ended, shape (P,) [m] (assisted: the goal reached).
+    """
+
+    position_m: F64
+    force_n: F64
+    final_m: F64
+
+
+def wls_stiffness(
+    lever_m: F64, force_n: F64, weights: F64, *, affine: bool, ridge: float = 0.0
+) -> tuple[F64, F64]:
+    """Per-component, per-axis WLS stiffness (and offset when ``affine``).
+
+    Args:
+        lever_m: X = x_f − x, shape (N, P) [m].
+        force_n: F, shape (N, P) [N].
+        weights: w_in, shape (N, K) (responsibilities, each row sums to 1).
+        affine: fit F ≈ K X + c (True) or F ≈ K X (False, seed 002).
+        ridge: added to the lever-arm moment Σ w X² (regularisation) [m²].
+
+    Returns:
+        (K, c), each shape (K, P): stiffness [N/m] and offset [N] (zeros when not affine).
+
+    Raises:
+        TrainingDataError: a component has no weight, or no lever arm along an axis.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    x = np.asarray(lever_m, dtype=np.float64)
+    f = np.asarray(force_n, dtype=np.float64)
+    s0 = w.sum(axis=0)[:, None]  # Σ w            (K, 1)
+    if np.any(s0 <= 0.0):
+        raise TrainingDataError("a GMM component has no weight on these demonstrations")
+    sx = w.T @ x  # Σ w X       (K, P)
+    sxx = w.T @ (x * x) + ridge  # Σ w X²  (K, P)
+    sxf = w.T @ (x * f)  # Σ w X F   (K, P)
+    sf = w.T @ f  # Σ w F        (K, P)
+    if not affine:
+        if np.any(sxx <= 0.0):
+            raise TrainingDataError("no lever arm x_f − x on some component and axis")
+        return sxf / sxx, np.zeros_like(sxf)
+    # Normal equations of min Σ w (F − K X − c)²: [[Σwx², Σwx], [Σwx, Σw]] [K, c] = [Σwxf, Σwf].
+    det = sxx * s0 - sx * sx
+    if np.any(det <= 0.0):
+        raise TrainingDataError("the lever arm x_f − x does not vary on some component and axis")
+    k = (sxf * s0 - sx * sf) / det
+    c = (sxx * sf - sx * sxf) / det
+    return k, c
+
+
+@dataclass(frozen=True, eq=False)
+class StiffnessModel:
+    """The learned assistive behaviour: where (GMM) and how hard (K_T, c_T) the therapist helps.
+
+    Attributes:
+        gmm: the GMM over position, dimensions ``position_0 … position_{P−1}`` [m].
+        goal_m: x_f, shape (P,) [m].
+        k_assisted, k_unassisted, k_therapist: K_A, K_NA, K_T, shape (K, P) [N/m].
+        c_assisted, c_unassisted, c_therapist: offsets, shape (K, P) [N] (0 for ``plain``).
+        method: how they were estimated.
+        max_force_n: bound of the reproduced force [N].
+        metadata: provenance.
+    """
+
+    gmm: GaussianMixtureModel
+    goal_m: F64
+    k_assisted: F64
+    k_unassisted: F64
+    k_therapist: F64
+    c_assisted: F64
+    c_unassisted: F64
+    c_therapist: F64
+    method: StiffnessMethod
+    max_force_n: float
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def weights(self, x_m: F64) -> F64:
+        """Responsibilities w_i(x) of eq. (3), shape (M, K), for positions shape (M, P)."""
+        return responsibilities(self.gmm, np.atleast_2d(np.asarray(x_m, dtype=np.float64)))
+
+    def force_one(self, x_m: float) -> float:
+        """:meth:`force_n` for one position along a single axis (P = 1), for the control tick.
+
+        Same value as ``force_n([[x_m]])`` (log-domain weights from precomputed per-component
+        constants), without the batch call's overhead.
+        """
+        c = self._scalar_constants()
+        z = x_m - c[0]
+        log_w = c[1] - c[2] * z * z  # log π_i N(x; μ_i, σ_i²) up to a shared constant
+        w = np.exp(log_w - log_w.max())
+        w /= w.sum()
+        f = float((self.goal_m[0] - x_m) * (w @ c[3]) + w @ c[4])
+        lo = 0.0 if self.method == "affine" else -self.max_force_n
+        return min(max(f, lo), self.max_force_n)
+
+    def _scalar_constants(self) -> tuple[F64, F64, F64, F64, F64]:
+        cached = self.__dict__.get("_scalar")
+        if cached is None:
+            if self.gmm.n_dims != 1:
+                raise ConfigError(f"force_one needs a 1-D model, this one has {self.gmm.n_dims}")
+            mu = self.gmm.means[:, 0].copy()
+            var = self.gmm.covariances[:, 0, 0].copy()
+            log_norm = np.log(self.gmm.priors) - 0.5 * np.log(var)
+            cached = (
+                mu,
+                log_norm,
+                0.5 / var,
+                self.k_therapist[:, 0].copy(),
+                self.c_therapist[:, 0].copy(),
+            )
+            object.__setattr__(self, "_scalar", cached)
+        return cached  # type: ignore[no-any-return]
+
+    def force_n(self, x_m: F64) -> F64:
+        """Eq. (6) (plus the offsets for ``affine``), bounded: f_T for positions (M, P) → (M, P)."""
+        x = np.atleast_2d(np.asarray(x_m, dtype=np.float64))
+        w = self.weights(x)
+        lever = self.goal_m[None, :] - x
+        f = lever * (w @ self.k_therapist) + w @ self.c_therapist
+        if self.method == "affine":
+            # The therapist assists: the robot never pushes against the patient's opening.
+            return np.clip(f, 0.0, self.max_force_n)
+        return np.clip(f, -self.max_force_n, self.max_force_n)
+
+
+def responsibilities(gmm: GaussianMixtureModel, x: F64) -> F64:
+    """w_i = π_i N(x|μ_i, Σ_i) / Σ_k π_k N(x|μ_k, Σ_k) in the log domain, shape (M, K)."""
+    log_r = component_log_densities(x, gmm.means, gmm.covariances).T + np.log(gmm.priors)[None, :]
+    log_r -= log_r.max(axis=1, keepdims=True)
+    r = np.exp(log_r)
+    out: F64 = r / r.sum(axis=1, keepdims=True)
+    return out
+
+
+def fit_stiffness(
+    assisted: Sequence[ForceDemo],
+    unassisted: Sequence[ForceDemo],
+    cfg: StiffnessConfig,
+    *,
+    metadata: Mapping[str, Any] | None = None,
+) -> StiffnessModel:
+    """Learn K_A, K_NA and K_T per component and axis (seed 002, section II-C).
+
+    The GMM is fitted on the positions of all demonstrations (assisted and unassisted, as in
+    the paper: "a GMM is trained using all demonstrations"); x_f is the mean end point of the
+    assisted ones.
+
+    Raises:
+        TrainingDataError: no demonstrations of either kind, mismatched shapes.
+    """
+    if not assisted or not unassisted:
+        raise TrainingDataError("need assisted and unassisted demonstrations")
+    widths = {d.position_m.shape[1] for d in (*assisted, *unassisted)}
+    widths |= {d.force_n.shape[1] for d in (*assisted, *unassisted)}
+    if len(widths) != 1:
+        raise TrainingDataError(f"positions and forces must share one width, got {widths}")
+    p = widths.pop()
+    for d in (*assisted, *unassisted):
+        if d.position_m.shape != d.force_n.shape:
+            raise TrainingDataError(
+                f"positions {d.position_m.shape} and forces {d.force_n.shape} differ"
+            )
+    xa = np.concatenate([d.position_m for d in assisted])
+    fa = np.concatenate([d.force_n for d in assisted])
+    xn = np.concatenate([d.position_m for d in unassisted])
+    fn = np.concatenate([d.force_n for d in unassisted])
+    goal = np.mean([d.final_m for d in assisted], axis=0)
+    names = tuple(f"position_{j}" for j in range(p)) if p > 1 else ("position",)
+    gmm = fit_gmm(
+        np.concatenate([xa, xn]),
+        cfg.n_components,
+        np.random.default_rng([cfg.seed, 2]),
+        restarts=cfg.restarts,
+        dim_names=names,
+        units=("m",) * p,
+    )
+    affine = cfg.method == "affine"
+    wa = responsibilities(gmm, xa)
+    wn = responsibilities(gmm, xn)
+    la, ln = goal - xa, goal - xn
+    ridge = 0.0
+    if affine and cfg.ridge_rel > 0.0:
+        ridge = cfg.ridge_rel * float(max((wa.T @ (la * la)).max(), (wn.T @ (ln * ln)).max()))
+    ka, ca = wls_stiffness(la, fa, wa, affine=affine, ridge=ridge)
+    kn, cn = wls_stiffness(ln, fn, wn, affine=affine, ridge=ridge)
+    kt, ct = ka - kn, ca - cn
+    meta = {
+        "kind": STIFFNESS_KIND,
+        "stiffness_version": STIFFNESS_VERSION,
+        "software_version": __version__,
+        "assisted_demos": len(assisted),
+        "unassisted_demos": len(unassisted),
+        **dict(metadata or {}),
+    }
+    return StiffnessModel(gmm, goal, ka, kn, kt, ca, cn, ct, cfg.method, cfg.max_force_n, meta)
+
+
+_ARRAYS: Final = (
+    "k_assisted",
+    "k_unassisted",
+    "k_therapist",
+    "c_assisted",
+    "c_unassisted",
+    "c_therapist",
+)
+
+
+def save_stiffness(path: str | os.PathLike[str], model: StiffnessModel) -> Path:
+    """Write the model as one ``telerehab.gmm`` file whose metadata holds x_f, K and c arrays."""
+    meta = dict(model.metadata)
+    meta.update(
+        method=model.method,
+        max_force_n=model.max_force_n,
+        goal_m=model.goal_m.tolist(),
+        units={"k": "N/m", "c": "N", "goal_m": "m"},
+        **{name: getattr(model, name).tolist() for name in _ARRAYS},
+    )
+    return save_gmm(path, model.gmm, meta)
+
+
+def load_stiffness(path: str | os.PathLike[str]) -> StiffnessModel:
+    """Read and validate a stiffness model.
+
+    Raises:
+        ModelFileError: the file is not a valid GMM file (see ``load_gmm``), not a stiffness
+            model, or an array has the wrong shape or non-finite values; the message names the
+            file and the field.
+    """
+    src = Path(path)
+    gmm, meta = load_gmm(src)
+    if meta.get("kind") != STIFFNESS_KIND or meta.get("stiffness_version") != STIFFNESS_VERSION:
+        raise ModelFileError(
+            f"{src}: not a {STIFFNESS_KIND} v{STIFFNESS_VERSION} model (kind "
+            f"{meta.get('kind')!r}, version {meta.get('stiffness_version')!r})"
+        )
+    k, p = gmm.n_components, gmm.n_dims
+
+    def array(name: str, shape: tuple[int, ...]) -> F64:
+        try:
+            a = np.asarray(meta.get(name), dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ModelFileError(f"{src}: {name} is not numeric") from None
+        if a.shape != shape or not np.all(np.isfinite(a)):
+            raise ModelFileError(
+                f"{src}: {name} must be finite with shape {shape}, got "
+                f"{json.dumps(meta.get(name))[:80]}"
+            )
+        return a
+
+    method = meta.get("method")
+    if method not in METHODS:
+        raise ModelFileError(f"{src}: method = {method!r}; available: {', '.join(METHODS)}")
+    fmax = meta.get("max_force_n")
+    if (
+        isinstance(fmax, bool)
+        or not isinstance(fmax, int | float)
+        or not (math.isfinite(fmax) and fmax > 0)
+    ):
+        raise ModelFileError(f"{src}: max_force_n = {fmax!r}; expected a number > 0")
+    arrays = {name: array(name, (k, p)) for name in _ARRAYS}
+    return StiffnessModel(
+        gmm,
+        array("goal_m", (p,)),
+        method=method,
+        max_force_n=float(fmax),
+        metadata=meta,
+        **arrays,
+    )
