@@ -6,30 +6,15 @@ import argparse
 import json
 import logging
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from telerehab import __version__
+from telerehab.cli_learning import add_learning_parsers
 from telerehab.errors import TelerehabError
 
 log = logging.getLogger("telerehab")
-
-
-def _cmd_demo(args: argparse.Namespace) -> int:
-    from telerehab.experiments.slave_demo import run_slave_demo
-
-    out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
-    report = run_slave_demo(out, seed=args.seed)
-    print(f"drawer opened to {report['tmkt']['final_drawer_mm']:.1f} mm "
-          f"of {report['tmkt']['drawer_travel_mm']:.0f} mm; "
-          f"RMS velocity error {report['tmkt']['rms_velocity_error_pct']:.2f} % of peak; "
-          f"peak force {report['tmkt']['peak_force_n']:.1f} N")
-    print(f"RMKT 20 N push: {1e3 * report['rmkt']['steady_displacement_m']:.2f} mm "
-          f"(target {1e3 * report['rmkt']['expected_displacement_m']:.2f} mm)")
-    print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
-    return 0
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -73,10 +58,43 @@ def _cmd_config_check(args: argparse.Namespace) -> int:
         print(f"{args.path}: ok (master, operator {mcfg.operator}, session "
               f"{mcfg.link.session_id}, clock {mcfg.clock.mode})")
     else:
-        scfg = slave_config_from_mapping(data, str(args.path))
+        scfg = slave_config_from_mapping(data, str(args.path), Path(args.path).parent)
         print(f"{args.path}: ok (slave, mode {scfg.controller.mode}, scene {scfg.sim.scene}, "
               f"session {scfg.link.session_id}, clock {scfg.clock.mode})")
     return 0
+
+
+def _cmd_certs(args: argparse.Namespace) -> int:
+    from telerehab.security.pki import DEFAULT_SLAVE_HOSTS, init_pki
+
+    hosts = tuple(args.slave_host) if args.slave_host else DEFAULT_SLAVE_HOSTS
+    files = init_pki(args.dir, args.session, days=args.days, slave_hosts=hosts)
+    ca = "made" if files.ca_created else "reused"
+    print(f"CA ({ca}): {files.ca_cert}  key {files.ca_key} (keep it offline, on neither host)")
+    print(f"therapist (master host): {files.therapist_cert}  key {files.therapist_key}")
+    print(f"patient (slave host): {files.patient_cert}  key {files.patient_key}")
+    print(f"session {args.session}: valid until {files.not_after:%Y-%m-%d %H:%M} UTC")
+    return 0
+
+
+def _add_certs_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``telerehab certs init DIR``."""
+    from telerehab.security.pki import DEFAULT_DAYS, DEFAULT_SLAVE_HOSTS
+
+    certs = sub.add_parser("certs", help="certificates of the secure link (mutual TLS)")
+    certs_sub = certs.add_subparsers(dest="certs_command", required=True)
+    init = certs_sub.add_parser(
+        "init", help="a CA (made once per folder) and a session's therapist/patient certificates"
+    )
+    init.add_argument("dir", help="the folder (made if missing; its CA is reused if present)")
+    init.add_argument("--session", default="telerehab",
+                      help="session id the certificates are for (default: telerehab)")
+    init.add_argument("--days", type=int, default=DEFAULT_DAYS,
+                      help=f"validity of the two certificates (default {DEFAULT_DAYS})")
+    init.add_argument("--slave-host", action="append", default=None,
+                      help="name or IP the master dials to reach the slave; repeatable "
+                           f"(default: {', '.join(DEFAULT_SLAVE_HOSTS)})")
+    certs.set_defaults(func=_cmd_certs)
 
 
 def _cmd_data(args: argparse.Namespace) -> int:
@@ -148,6 +166,23 @@ def _add_link_options(parser: argparse.ArgumentParser, *, both: bool = False) ->
     parser.add_argument("--out", default=None, help="folder for the signals and statistics")
 
 
+def _add_rerun_options(parser: argparse.ArgumentParser) -> None:
+    """``--rerun`` and ``--rerun-bind`` (see the README's "Visualisation (Rerun)")."""
+    from telerehab.viz import SPEC_CHOICES
+
+    parser.add_argument("--rerun", default="off", metavar="SPEC",
+                        help=f"stream to Rerun: {SPEC_CHOICES}; default off")
+    parser.add_argument("--rerun-bind", default="127.0.0.1", metavar="ADDR",
+                        help="address --rerun serve listens on (default 127.0.0.1; 0.0.0.0 "
+                             "exposes the session's data to the network)")
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from telerehab.viz.viewer import view_recordings
+
+    return view_recordings([Path(p) for p in args.paths], web=args.web, bind=args.bind)
+
+
 def _apply_overrides(cfg: Any, args: argparse.Namespace) -> Any:
     """A side's config with the command-line overrides applied (validated)."""
     import dataclasses
@@ -176,8 +211,10 @@ def _cmd_side(args: argparse.Namespace) -> int:
     from telerehab.config.master import MasterConfig, load_master_config
     from telerehab.config.slave import SlaveConfig, load_slave_config
     from telerehab.teleop.process import run_process, stop_on_signals
+    from telerehab.viz import parse_sink_spec
 
     out = Path(args.out) if args.out else None
+    rerun = parse_sink_spec(args.rerun)
     with stop_on_signals() as stop:
         if args.command == "master":
             mcfg = load_master_config(args.config) if args.config else MasterConfig()
@@ -189,6 +226,8 @@ def _cmd_side(args: argparse.Namespace) -> int:
                 stop=stop,
                 participant=args.participant,
                 trial=args.trial,
+                rerun=rerun,
+                rerun_bind=args.rerun_bind,
             )
         else:
             scfg = load_slave_config(args.config) if args.config else SlaveConfig()
@@ -198,6 +237,8 @@ def _cmd_side(args: argparse.Namespace) -> int:
                 duration_s=args.duration_s,
                 out_dir=out,
                 stop=stop,
+                rerun=rerun,
+                rerun_bind=args.rerun_bind,
             )
     for line in report.lines():
         print(line, flush=True)
@@ -213,6 +254,7 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     from telerehab.config.slave import SlaveConfig, load_slave_config
     from telerehab.teleop.process import stop_on_signals
     from telerehab.teleop.session import build_operator, run_pair
+    from telerehab.viz import parse_sink_spec
 
     mcfg = load_master_config(args.master_config) if args.master_config else MasterConfig()
     scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
@@ -222,8 +264,22 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     mode = scfg.clock.mode
     duration_s = 10.0 if args.duration_s is None else args.duration_s
     operator = build_operator(mcfg, participant=args.participant, trial=args.trial)
-    with stop_on_signals() as stop:
-        result = run_pair(mcfg, scfg, operator, duration_s, mode, stop=stop)
+    rerun = parse_sink_spec(args.rerun)
+    live = None
+    if rerun.enabled:
+        from telerehab.viz.live import LiveStream, PairAttach
+
+        live = LiveStream(rerun, session_id=mcfg.link.session_id, label="teleop",
+                          bind=args.rerun_bind)
+    try:
+        with stop_on_signals() as stop:
+            result = run_pair(
+                mcfg, scfg, operator, duration_s, mode, stop=stop,
+                on_tick=PairAttach(live, mcfg, scfg, mode) if live is not None else None,
+            )
+    finally:
+        if live is not None:
+            live.close()
     slave, master = result.slave.table, result.master.table
     drawer = slave.column("drawer_m")
     print(f"teleop {mcfg.link.session_id} ({mode}): {result.timing.summary()}")
@@ -249,10 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    demo = sub.add_parser("demo", help="a full session on the embedded simulated default")
-    demo.add_argument("--out", help="run folder (default runs/demo-<time>)")
-    demo.add_argument("--seed", type=int, default=0)
-    demo.set_defaults(func=_cmd_demo)
+    add_learning_parsers(sub)
 
     bench = sub.add_parser("bench", help="benchmarks that print their figures")
     bench.add_argument("what", choices=["slave", "link", "gmr"])
@@ -266,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
         side = sub.add_parser(role, help=f"run the {role} process (one side of a session)")
         side.add_argument("--config", help=f"{role} TOML (default: built-in defaults)")
         _add_link_options(side)
+        _add_rerun_options(side)
         if role == "master":
             side.add_argument("--participant", type=int, default=0,
                               help="simulated participant number")
@@ -276,6 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
     teleop.add_argument("--master-config", help="master TOML")
     teleop.add_argument("--slave-config", help="slave TOML")
     _add_link_options(teleop, both=True)
+    _add_rerun_options(teleop)
     teleop.add_argument("--participant", type=int, default=0)
     teleop.add_argument("--trial", type=int, default=0)
     teleop.set_defaults(func=_cmd_teleop)
@@ -287,7 +342,16 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--side", choices=["slave", "master"], default=None,
                        help="which side's file (default: guessed from its sections)")
     check.set_defaults(func=_cmd_config_check)
+
+    view = sub.add_parser("view", help="open saved Rerun recordings (.rrd) in the viewer")
+    view.add_argument("paths", nargs="+", metavar="PATH",
+                      help="files; those of one session open as one recording")
+    view.add_argument("--web", action="store_true",
+                      help="serve them to a browser instead of opening a window (headless hosts)")
+    view.add_argument("--bind", default="127.0.0.1", help="address --web listens on")
+    view.set_defaults(func=_cmd_view)
     _add_data_parser(sub)
+    _add_certs_parser(sub)
     return parser
 
 

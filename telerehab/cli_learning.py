@@ -213,9 +213,54 @@ def run_modality(args: argparse.Namespace, participants: int, trials: int, out: 
     return 0 if report["all_reached"] else 3
 
 
+def _floats(text: str, what: str) -> tuple[float, ...]:
+    from telerehab.errors import ConfigError
+
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"{what} = {text!r}: expected comma-separated numbers") from None
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    """Run the delay sweep with a progress bar; print the verdicts and where the results are."""
+    from telerehab.experiments.delay_sweep import SweepConfig, run_delay_sweep
+
+    mcfg, scfg = _configs(args)
+    modes = tuple(m.strip() for m in args.passivity.split(",") if m.strip())
+    cfg = SweepConfig(
+        delays_ms=_floats(args.delays_ms, "--delays-ms"),
+        jitter_pct=args.jitter_pct,
+        loss_pct=args.loss_pct,
+        passivity=modes,  # validated by SweepConfig
+        trials=args.trials,
+        seed=args.seed,
+    )
+    out = Path(args.out)
+    rrd = out / "recording.rrd"
+    spec = args.rerun if args.rerun != "save" else f"save={rrd}"
+    steps = 3 * len(cfg.delays_ms) * len(cfg.passivity)
+    t0 = time.perf_counter()
+    with (
+        _sink(spec, f"delay-sweep-{args.seed}") as sink,
+        _progress_bar(steps, "delay sweep", not args.quiet) as bar,
+    ):
+        report = run_delay_sweep(out, cfg, mcfg, scfg, sink=sink, progress=_stepper(bar))
+    print(f"{len(report['rows'])} points in {time.perf_counter() - t0:.0f} s")
+    for mode, delay in report["smallest_unstable_delay_ms"].items():
+        verdict = "stable at every delay" if delay is None else f"first unstable at {delay:g} ms"
+        print(f"passivity {mode}: {verdict}")
+    print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
+    if spec.startswith("save="):
+        print(f"recording: {rrd}")
+    return 0
+
+
 def _cmd_experiment(args: argparse.Namespace) -> int:
     if args.experiment == "assist":
         return run_assist(args)
+    if args.experiment == "delay-sweep":
+        return run_sweep(args)
     return run_modality(args, args.participants, args.trials, Path(args.out))
 
 
@@ -341,3 +386,20 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     assist.add_argument("--rerun", default="save", help="as for `telerehab demo`")
     _add_common(assist)
     assist.set_defaults(func=_cmd_experiment)
+    sweep = exp_sub.add_parser(
+        "delay-sweep", help="TMKT at growing delays, with and without time-domain passivity"
+    )
+    sweep.add_argument(
+        "--delays-ms",
+        default="0,5,10,20,50,100,200,400",
+        help="one-way delays in each direction [ms], comma-separated",
+    )
+    sweep.add_argument("--jitter-pct", type=float, default=10.0, help="jitter, % of the delay")
+    sweep.add_argument("--loss-pct", type=float, default=2.0, help="Bernoulli loss [%]")
+    sweep.add_argument("--passivity", default="off,tdpa", help="off, tdpa or off,tdpa")
+    sweep.add_argument("--trials", type=int, default=3, help="demonstrations per point")
+    sweep.add_argument("--seed", type=int, default=0)
+    sweep.add_argument("--out", required=True, help="run folder")
+    sweep.add_argument("--rerun", default="save", help="as for `telerehab demo`")
+    _add_common(sweep)
+    sweep.set_defaults(func=_cmd_experiment)

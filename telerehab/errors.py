@@ -39,3 +39,7 @@ class LinkTimeoutError(TelerehabError, TimeoutError):
 
 class TransportError(TelerehabError, ConnectionError):
     """A link transport cannot be opened or used (endpoint not bound, session closed, ...)."""
+
+
+class CertificateError(ConfigError):
+    """A secure link's CA, certificate or key is missing, unreadable or wrong for this side."""

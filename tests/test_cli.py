@@ -21,11 +21,16 @@ def test_bench_slave_json_last_line_has_the_keys() -> None:
         assert isinstance(result[key], float) and result[key] > 0.0
 
 
-def test_demo_writes_its_report(tmp_path: Path) -> None:
-    assert main(["demo", "--out", str(tmp_path / "run")]) == 0
-    report = json.loads((tmp_path / "run" / "report.json").read_text())
-    assert report["tmkt"]["final_drawer_mm"] == pytest.approx(250.0, abs=2.0)
-    assert (tmp_path / "run" / "report.md").read_text().startswith("# telerehab")
+@pytest.mark.slow
+def test_demo_writes_its_report_and_the_same_seed_gives_the_same_numbers(tmp_path: Path) -> None:
+    texts = []
+    for run in ("a", "b"):
+        assert main(["demo", "--out", str(tmp_path / run), "--quiet", "--rerun", "off"]) == 0
+        texts.append((tmp_path / run / "report.json").read_text())
+    assert texts[0] == texts[1]
+    report = json.loads(texts[0])
+    assert report["participants"] == 2 and report["trials"] == 3 and report["all_reached"]
+    assert (tmp_path / "a" / "report.md").read_text().startswith("# RMKT vs TMKT")
 
 
 def test_bad_config_exits_non_zero_with_one_line(tmp_path: Path,

@@ -2,16 +2,33 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import json
+import logging
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from pathlib import Path
+from typing import Final, Literal
 
 from telerehab.config.loader import bounded, check_bounds
-from telerehab.errors import ConfigError
+from telerehab.errors import CertificateError, ConfigError
+from telerehab.link.endpoint import Role
 from telerehab.link.impairment import ImpairmentConfig
 from telerehab.link.keys import is_valid_session_id
 from telerehab.link.receiver import ReceiverConfig
+from telerehab.link.zenoh_security import SECURE_PROTOCOL, ZenohSecurity
 from telerehab.link.zenoh_transport import ZenohConfig
+from telerehab.security import (
+    VerifiedIdentity,
+    identity_of,
+    session_access_control,
+    verify_identity,
+)
 from telerehab.timing.clock import ClockMode
+
+_LOG = logging.getLogger(__name__)
+
+EXPIRY_WARNING_DAYS: Final = 30
+"""A side starting with a certificate that expires sooner than this logs a warning [days]."""
 
 DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where the slave listens and the master connects unless the configs say otherwise."""
@@ -53,6 +70,49 @@ class NetworkConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class SecurityConfig:
+    """Mutual TLS and access control of the link; off, the link is what ``network`` makes it.
+
+    On, a side presents ``cert`` (the session's therapist certificate on the master, the
+    patient's on the slave: the common name ``<session_id>-therapist`` / ``-patient``), accepts
+    only peers whose certificate ``ca`` signed, and Zenoh's access control lets the peer publish
+    only its own stream of this session. Every endpoint must then be ``tls/``; a side whose
+    files are missing or wrong refuses to start. Paths are taken from the config file's folder.
+
+    Attributes:
+        enabled: mutual TLS and access control on.
+        ca: the CA certificate (PEM) both hosts trust.
+        cert: this side's certificate (PEM).
+        key: this side's private key (PEM, unencrypted, readable by its owner only).
+        verify_name: the master checks that the slave's certificate names the host it dials
+            (``telerehab certs init --slave-host``); off only where that name cannot be known.
+    """
+
+    enabled: bool = False
+    ca: str = ""
+    cert: str = ""
+    key: str = ""
+    verify_name: bool = True
+
+    def __post_init__(self) -> None:
+        if self.enabled:
+            for name in ("ca", "cert", "key"):
+                if not getattr(self, name):
+                    raise ConfigError(
+                        f"{name} = '': with enabled = true, ca, cert and key must each name a "
+                        "file"
+                    )
+
+    def resolved(self, base_dir: Path) -> SecurityConfig:
+        """The same, with relative paths taken from ``base_dir`` (the config file's folder)."""
+
+        def resolve(value: str) -> str:
+            return str(base_dir / value) if value and not Path(value).is_absolute() else value
+
+        return replace(self, ca=resolve(self.ca), cert=resolve(self.cert), key=resolve(self.key))
+
+
+@dataclass(frozen=True, slots=True)
 class LinkConfig:
     """One side's link: session, network, the impairment of its outgoing direction, deadlines.
 
@@ -67,6 +127,7 @@ class LinkConfig:
         lockstep_peer_timeout_s: in lockstep, longest wall-clock wait for the peer's next frame
             before the run fails [s].
         start_timeout_s: longest wait for the peer to appear at start-up [s].
+        security: mutual TLS and access control (off by default).
     """
 
     session_id: str = "telerehab"
@@ -76,6 +137,7 @@ class LinkConfig:
     watchdog_timeout_s: float = bounded(0.05, ge=0.002, le=10.0)
     lockstep_peer_timeout_s: float = bounded(10.0, gt=0.0, le=3600.0)
     start_timeout_s: float = bounded(30.0, gt=0.0, le=86400.0)
+    security: SecurityConfig = field(default_factory=SecurityConfig)
 
     def receiver(self, tick_period_s: float) -> ReceiverConfig:
         """How this side's receiver judges the peer's messages.
@@ -96,6 +158,123 @@ class LinkConfig:
             raise ConfigError(
                 f"session_id = {self.session_id!r}: must be 1-64 characters of [A-Za-z0-9_-]"
             )
+        if self.security.enabled:
+            self._check_secure_network()
+
+    def _check_secure_network(self) -> None:
+        """With security on, refuse every way of opening or offering a plain link."""
+        net = self.network
+        for name, endpoints in (("listen", net.listen), ("connect", net.connect)):
+            for endpoint in endpoints:
+                if not endpoint.startswith(f"{SECURE_PROTOCOL}/"):
+                    raise ConfigError(
+                        f"network.{name} = {list(endpoints)!r}: with security.enabled = true "
+                        f"every endpoint must be '{SECURE_PROTOCOL}/<host>:<port>' "
+                        f"({endpoint!r} is not; the link never falls back to a plain one)"
+                    )
+        if net.multicast_scouting:
+            raise ConfigError(
+                "network.multicast_scouting = true: with security.enabled = true it must be "
+                "false (the peer is named by its endpoint, never discovered)"
+            )
+
+
+def verify_link_identity(
+    link: LinkConfig, role: Role, now: dt.datetime | None = None
+) -> VerifiedIdentity:
+    """Check this side's CA, certificate and key for the link's session and this side's role.
+
+    Args:
+        link: a link with ``security.enabled``.
+        role: this side.
+        now: the current time (UTC); default the system clock.
+
+    Returns:
+        The verified identity.
+
+    Raises:
+        CertificateError: one line, ``link.security.<field> = '<path>': <what is wrong>``.
+    """
+    sec = link.security
+    try:
+        return verify_identity(
+            Path(sec.ca),
+            Path(sec.cert),
+            Path(sec.key),
+            session_id=link.session_id,
+            identity=identity_of(role),
+            now=now,
+        )
+    except CertificateError as exc:
+        raise CertificateError(f"link.security.{exc}") from None
+
+
+def secure_link_from_file(
+    link: LinkConfig, role: Role, source: str, base_dir: Path | None
+) -> LinkConfig:
+    """A loaded link with its security paths resolved and its identity checked (if on).
+
+    Args:
+        link: the link section as loaded.
+        role: the side the file configures.
+        source: the file name, for error messages.
+        base_dir: the file's folder, which relative paths are taken from (None: the cwd).
+
+    Raises:
+        CertificateError: ``<source>: link.security.<field> = '<path>': <what is wrong>``.
+    """
+    if not link.security.enabled:
+        return link
+    if base_dir is not None:
+        link = replace(link, security=link.security.resolved(base_dir))
+    try:
+        verify_link_identity(link, role)
+    except CertificateError as exc:
+        raise CertificateError(f"{source}: {exc}") from None
+    return link
+
+
+def zenoh_config_for(link: LinkConfig, role: Role) -> ZenohConfig:
+    """The transport configuration of one side; with security on, after checking its identity.
+
+    Call it before anything else at start-up: a side whose certificate is wrong must not
+    start at all, and never falls back to a plain link.
+
+    Args:
+        link: the side's link (after command-line overrides: the session may have changed).
+        role: this side.
+
+    Returns:
+        The Zenoh configuration (with :class:`ZenohSecurity` when security is on).
+
+    Raises:
+        CertificateError: ``<role>: link.security.<field> = '<path>': <what is wrong>``.
+    """
+    network = link.network.zenoh()
+    if not link.security.enabled:
+        return network
+    try:
+        identity = verify_link_identity(link, role)
+    except CertificateError as exc:
+        raise CertificateError(f"{role}: {exc}") from None
+    left = identity.not_after - dt.datetime.now(dt.UTC)
+    if left < dt.timedelta(days=EXPIRY_WARNING_DAYS):
+        _LOG.warning(
+            "%s: certificate %s expires in %.1f days (%s UTC); the link closes then",
+            role,
+            identity.cert_path,
+            left.total_seconds() / 86400.0,
+            f"{identity.not_after:%Y-%m-%d %H:%M}",
+        )
+    _LOG.info("%s: mutual TLS as %s (CA %s)", role, identity.common_name, identity.ca_path)
+    security = ZenohSecurity(
+        root_ca_path=str(identity.ca_path),
+        certificate_path=str(identity.cert_path),
+        private_key_path=str(identity.key_path),
+        access_control_json=json.dumps(session_access_control(link.session_id, role)),
+        verify_name_on_connect=link.security.verify_name,
+    )
+    return replace(network, security=security)
 
 
 @dataclass(frozen=True, slots=True)

@@ -52,8 +52,9 @@ def _describe_bounds(meta: Mapping[str, Any]) -> str:
     return " and ".join(parts) if parts else "any finite number"
 
 
-def _check_number(value: float, meta: Mapping[str, Any]) -> bool:
-    if not math.isfinite(value):
+def _check_number(value: int | float, meta: Mapping[str, Any]) -> bool:
+    # An int is compared exactly: float(value) overflows beyond 1.8e308 (TOML ints are unbounded).
+    if isinstance(value, float) and not math.isfinite(value):
         return False
     if meta.get("gt") is not None and not value > meta["gt"]:
         return False
@@ -79,7 +80,20 @@ class _Where:
         return _Where(self.source, f"{self.path}.{name}" if self.path else name)
 
     def fail(self, value: Any, allowed: str) -> ConfigError:
-        return ConfigError(f"{self.source}: {self.path or '<root>'} = {value!r}: {allowed}")
+        return ConfigError(f"{self.source}: {self.path or '<root>'} = {_shown(value)}: {allowed}")
+
+
+_SHOWN_MAX_CHARS = 200
+"""Longest value quoted in an error message [characters]."""
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)`` for an error message: cut if long, never raising."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int beyond sys.get_int_max_str_digits() digits
+        return f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else "<?>"
+    return text if len(text) <= _SHOWN_MAX_CHARS else text[:_SHOWN_MAX_CHARS] + "…"
 
 
 def _convert(value: Any, hint: Any, where: _Where, meta: Mapping[str, Any]) -> Any:
@@ -127,15 +141,18 @@ def _convert(value: Any, hint: Any, where: _Where, meta: Mapping[str, Any]) -> A
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise where.fail(value, "must be an integer")
-        if not _check_number(float(value), meta):
+        if not _check_number(value, meta):
             raise where.fail(value, f"must be {_describe_bounds(meta)}")
         return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise where.fail(value, "must be a number")
-        if not _check_number(float(value), meta):
+        if not _check_number(value, meta):
             raise where.fail(value, f"must be {_describe_bounds(meta)}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise where.fail(value, "must be a number a float can hold (|x| < 1.8e308)") from None
     if hint is str:
         if not isinstance(value, str):
             raise where.fail(value, "must be a string")
@@ -177,9 +194,9 @@ def check_bounds(obj: Any) -> None:
         values = value if isinstance(value, tuple) else (value,)
         for v in values:
             if isinstance(v, int | float) and not isinstance(v, bool) and f.metadata:
-                if not _check_number(float(v), f.metadata):
+                if not _check_number(v, f.metadata):
                     raise ConfigError(
-                        f"{f.name} = {value!r}: must be {_describe_bounds(f.metadata)}"
+                        f"{f.name} = {_shown(value)}: must be {_describe_bounds(f.metadata)}"
                     )
 
 
@@ -193,10 +210,14 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: config file not found") from None
     except IsADirectoryError:
         raise ConfigError(f"{p}: is a directory, expected a TOML file") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot be read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not UTF-8 text: {exc}") from None
+    except ValueError as exc:  # tomllib's own: an integer of more than 4300 digits
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
 
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T:

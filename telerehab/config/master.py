@@ -7,8 +7,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from telerehab.config.link import DEFAULT_SLAVE_ENDPOINT, ClockConfig, LinkConfig, NetworkConfig
+from telerehab.config.link import (
+    DEFAULT_SLAVE_ENDPOINT,
+    ClockConfig,
+    LinkConfig,
+    NetworkConfig,
+    secure_link_from_file,
+)
 from telerehab.config.loader import bounded, check_bounds, from_mapping, load_toml
+from telerehab.config.passivity import PassivityConfig
 from telerehab.errors import ConfigError
 
 OperatorKind = Literal["therapist", "replay"]
@@ -248,6 +255,7 @@ class MasterConfig:
         link: session, network (the master connects to the slave) and the impairment of the
             command direction.
         clock: real time or lockstep.
+        passivity: time-domain passivity control of the force reflection (the master's PC).
     """
 
     seed: int = bounded(0, ge=0)
@@ -263,6 +271,7 @@ class MasterConfig:
         )
     )
     clock: ClockConfig = field(default_factory=ClockConfig)
+    passivity: PassivityConfig = field(default_factory=PassivityConfig)
 
     def __post_init__(self) -> None:
         check_bounds(self)
@@ -288,15 +297,23 @@ def master_config_from_mapping(
 ) -> MasterConfig:
     """Validate a parsed mapping into a MasterConfig; resolve and check the replay file.
 
+    With ``link.security`` on, its paths are resolved too and the therapist's certificate is
+    checked (:func:`~telerehab.config.link.secure_link_from_file`).
+
     Args:
         data: the parsed TOML.
         source: where it came from (a file name), used in error messages.
-        base_dir: folder that a relative ``replay.path`` is taken from (default: the cwd).
+        base_dir: folder that a relative ``replay.path`` and the ``link.security`` files are
+            taken from (default: the cwd).
 
     Raises:
-        ConfigError: naming the source, field, value and allowed range.
+        ConfigError: naming the source, field, value and allowed range (a
+            ``CertificateError`` for the secure link's files).
     """
     cfg = from_mapping(MasterConfig, data, source)
+    link = secure_link_from_file(cfg.link, "master", source, base_dir)
+    if link is not cfg.link:
+        cfg = dataclasses.replace(cfg, link=link)
     if cfg.operator != "replay":
         return cfg
     path = Path(cfg.replay.path)

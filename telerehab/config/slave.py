@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from telerehab.config.link import DEFAULT_SLAVE_ENDPOINT, ClockConfig, LinkConfig, NetworkConfig
+from telerehab.config.link import (
+    DEFAULT_SLAVE_ENDPOINT,
+    ClockConfig,
+    LinkConfig,
+    NetworkConfig,
+    secure_link_from_file,
+)
 from telerehab.config.loader import bounded, check_bounds, from_mapping, load_toml
+from telerehab.config.passivity import PassivityConfig
 from telerehab.errors import ConfigError
 
 ControlMode = Literal["rmkt_impedance", "rmkt_admittance", "tmkt"]
@@ -40,11 +48,14 @@ class DrawerConfig:
         coulomb_friction_n: dry friction of the slide in [N].
         viscous_damping_n_s_m: viscous friction of the slide in [N·s/m].
         closing_spring_n_m: stiffness of a spring pulling the drawer shut in [N/m] (0 = none).
+        blocked_at_m: an obstacle in the drawer stops it at this opening in [m] (0 = none: the
+            drawer's own end stop at its full travel); the stiff contact of the delay sweep.
     """
 
     coulomb_friction_n: float = bounded(3.0, ge=0.0, le=200.0)
     viscous_damping_n_s_m: float = bounded(5.0, ge=0.0, le=1000.0)
     closing_spring_n_m: float = bounded(0.0, ge=0.0, le=2000.0)
+    blocked_at_m: float = bounded(0.0, ge=0.0, le=0.25)
 
     def __post_init__(self) -> None:
         check_bounds(self)
@@ -254,19 +265,35 @@ class SlaveConfig:
         default_factory=lambda: LinkConfig(network=NetworkConfig(listen=(DEFAULT_SLAVE_ENDPOINT,)))
     )
     clock: ClockConfig = field(default_factory=ClockConfig)
+    passivity: PassivityConfig = field(default_factory=PassivityConfig)
+    """Time-domain passivity control of the velocity command (the slave's PC)."""
 
     def __post_init__(self) -> None:
         check_bounds(self)
 
 
-def slave_config_from_mapping(data: dict[str, object], source: str) -> SlaveConfig:
+def slave_config_from_mapping(
+    data: dict[str, object], source: str, base_dir: Path | None = None
+) -> SlaveConfig:
     """Validate a parsed mapping into a SlaveConfig, including the TDE stability bound.
 
+    With ``link.security`` on, its paths are resolved and the patient's certificate is checked
+    (:func:`~telerehab.config.link.secure_link_from_file`).
+
+    Args:
+        data: the parsed TOML.
+        source: where it came from (a file name), used in error messages.
+        base_dir: folder that the ``link.security`` files are taken from (default: the cwd).
+
     Raises:
-        ConfigError: naming the source, field, value and allowed range.
+        ConfigError: naming the source, field, value and allowed range (a
+            ``CertificateError`` for the secure link's files).
     """
     cfg = from_mapping(SlaveConfig, data, source)
     _check_tde_bound(cfg, source)
+    link = secure_link_from_file(cfg.link, "slave", source, base_dir)
+    if link is not cfg.link:
+        cfg = dataclasses.replace(cfg, link=link)
     return cfg
 
 
@@ -276,7 +303,7 @@ def load_slave_config(path: str | Path) -> SlaveConfig:
     Raises:
         ConfigError: one line naming the file, the field, the value and what is allowed.
     """
-    return slave_config_from_mapping(load_toml(path), str(path))
+    return slave_config_from_mapping(load_toml(path), str(path), Path(path).parent)
 
 
 def _check_tde_bound(cfg: SlaveConfig, source: str) -> None:

@@ -14,13 +14,18 @@ keeps the largest it has received from the other side (energies only grow, so a 
 duplicated packet never lowers them). The network is passive when what comes out at each port
 never exceeds what went in at the other (delayed):
 
-- slave (admittance-type PC on the velocity): W_S = E_in^M(k − D_f) − [E_out^S(k−1) +
-  ΔT·max(F_s·v_md, 0)]; if W_S < −E_tol, v_ref = v_md + (W_S + E_tol)/(ΔT·F_s), i.e. the
-  velocity command is cut back so that E_out^S ≤ E_in^M + E_tol;
-- master (impedance-type PC, a variable damper): W_M = E_in^S(k − D_b) − [E_out^M(k−1) +
-  ΔT·max(−F_sd·v_m, 0)]; if W_M < −E_tol, F_m = F_sd + α v_m with α = −(W_M + E_tol)/(ΔT·v_m²),
-  clamped to ``max_damping_n_s_m`` but always allowed to reach F_m = 0 (no energy out); below
-  the velocity dead-band the force is cut to 0 instead.
+- slave (admittance-type PC on the velocity): with v_md the desired velocity and F_s the force
+  (low-passed as the master renders it), when the tentative output power F_s·v_md exceeds
+  (E_in^M(k − D_f) − E_out^S(k−1) + E_tol)/τ, v_ref = that allowed power / F_s;
+- master (impedance-type PC, a variable damper): when −F_sd·v_m exceeds
+  (E_in^S(k − D_b) − E_out^M(k−1) + E_tol)/τ, F_m = F_sd + α v_m with α the damping that brings
+  the output power down to the allowed one, clamped to ``max_damping_n_s_m`` but always allowed
+  to reach F_m = 0 (no energy out); below the velocity dead-band the force is cut to 0 instead.
+
+Spending at most the share ΔT/τ of the energy left per tick (τ = ``energy_use_time_s`` ≥ ΔT)
+keeps E_out ≤ E_in(other) + E_tol at every tick, like the classic one-tick rule
+(references.md §3, which is the case τ = ΔT), but fades the output out smoothly instead of
+switching it on and off every tick (measured: the one-tick rule chattered at the slave).
 
 E_tol (``energy_tolerance_j``) is the stated tolerance: the observed energy of each port,
 E_obs = E_in(other, delayed) − E_out(own), is kept ≥ −E_tol; it also keeps the controllers
@@ -31,45 +36,9 @@ energy allows.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from telerehab.config.passivity import PassivityConfig, PassivityMode
 
-from telerehab.config.loader import bounded, check_bounds
-
-PassivityMode = Literal["off", "tdpa"]
-
-
-@dataclass(frozen=True, slots=True)
-class PassivityConfig:
-    """Time-domain passivity settings (identical on both sides).
-
-    Attributes:
-        mode: ``off`` (direct force reflection as is) or ``tdpa``.
-        energy_tolerance_j: E_tol [J], the stated tolerance on each port's observed energy.
-        max_damping_n_s_m: largest damping the master PC adds [N·s/m].
-        velocity_deadband_m_s: below this |v_m| the master PC does not act [m/s].
-        min_force_n: below this |F_s| the slave PC does not divide by it [N] (it stops the
-            motion instead when energy is short).
-    """
-
-    mode: PassivityMode = "off"
-    energy_tolerance_j: float = bounded(1e-3, ge=0.0, le=1.0)
-    max_damping_n_s_m: float = bounded(500.0, gt=0.0, le=1e5)
-    velocity_deadband_m_s: float = bounded(1e-3, gt=0.0, le=1.0)
-    min_force_n: float = bounded(0.05, gt=0.0, le=100.0)
-
-    def __post_init__(self) -> None:
-        check_bounds(self)
-        if self.mode not in ("off", "tdpa"):
-            from telerehab.errors import ConfigError
-
-            raise ConfigError(f"passivity.mode = {self.mode!r}; available: off, tdpa")
-
-    @property
-    def enabled(self) -> bool:
-        """Whether the passivity controllers act."""
-        return self.mode == "tdpa"
-
+__all__ = ["MasterPassivity", "PassivityConfig", "PassivityMode", "PortObserver", "SlavePassivity"]
 
 class PortObserver:
     """Energy in and out of the network at one port, and the most received from the other."""
@@ -133,15 +102,14 @@ class SlavePassivity:
         out_power = force_opposing_n * v_md_m_s
         v_ref = v_md_m_s
         if cfg.enabled and out_power > 0.0:
-            w = port.peer_in_j - (port.e_out_j + dt * out_power) + cfg.energy_tolerance_j
-            if w < 0.0:
-                f = force_opposing_n
-                if abs(f) >= cfg.min_force_n:
-                    v_ref = v_md_m_s + w / (dt * f)
-                else:
-                    v_ref = 0.0
+            # Spend at most the share dt/τ of what is left this tick: the velocity fades out
+            # smoothly as the budget runs low instead of switching on and off every tick.
+            left = port.peer_in_j - port.e_out_j + cfg.energy_tolerance_j
+            allowed_w = max(left, 0.0) / cfg.energy_use_time_s
+            if out_power > allowed_w:
+                v_ref = allowed_w / force_opposing_n
                 self.active_ticks += 1
-                self.dissipated_j += dt * (out_power - f * v_ref)
+                self.dissipated_j += dt * (out_power - allowed_w)
         port.add(-force_opposing_n * v_ref)
         return v_ref
 
@@ -177,17 +145,18 @@ class MasterPassivity:
         f_m = f_sd_n
         self.damping_n_s_m = 0.0
         if cfg.enabled and out_power > 0.0:
-            w = port.peer_in_j - (port.e_out_j + dt * out_power) + cfg.energy_tolerance_j
-            if w < 0.0:
-                v2 = v_m_m_s * v_m_m_s
+            left = port.peer_in_j - port.e_out_j + cfg.energy_tolerance_j
+            allowed_w = max(left, 0.0) / cfg.energy_use_time_s
+            if out_power > allowed_w:
                 if abs(v_m_m_s) < cfg.velocity_deadband_m_s:
                     # Too slow for a damper (α would divide by ~0): render nothing instead.
                     f_m = 0.0
                 else:
-                    # The damper needed, clamped, but always allowed to cancel the force
-                    # (α_zero gives F_m = 0, i.e. no energy out at all).
+                    # The damper that brings the power out down to what is allowed, clamped,
+                    # but always allowed to cancel the force (α_zero: F_m = 0, no energy out).
                     alpha_zero = -f_sd_n / v_m_m_s
-                    alpha = min(-w / (dt * v2), max(cfg.max_damping_n_s_m, alpha_zero))
+                    alpha = min((out_power - allowed_w) / (v_m_m_s * v_m_m_s),
+                                max(cfg.max_damping_n_s_m, alpha_zero))
                     f_m = f_sd_n + alpha * v_m_m_s
                     self.damping_n_s_m = alpha
                 self.active_ticks += 1

@@ -344,10 +344,10 @@ def run_assist_experiment(
                     time_s=sig["time_s"],
                     tick=sig["tick"],
                 )
-        for method, sigs in reproductions.items():
+        for name, sigs in reproductions.items():
             for i, sig in enumerate(sigs):
                 sink.log_signals(
-                    f"assist/reproduction/{method}/run{i + 1}",
+                    f"assist/reproduction/{name}/run{i + 1}",
                     {
                         c: sig[c]
                         for c in ("s_m", "sd_m_s", "force_n", "assist_force_n", "patient_force_n")
@@ -429,7 +429,8 @@ def _profile_any(sig: dict[str, F64], grid: F64) -> F64:
     x = sig["s_m"][alone]
     f = sig["force_n"][alone]
     order = np.argsort(x, kind="stable")
-    return np.interp(grid, x[order], f[order], left=np.nan, right=np.nan)
+    out: F64 = np.interp(grid, x[order], f[order], left=np.nan, right=np.nan)
+    return out
 
 
 def _num(value: float | None, digits: int = 3) -> str:

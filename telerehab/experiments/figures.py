@@ -206,3 +206,56 @@ def net_force_figure(path: Path, grid_m: F64, curves: Sequence[tuple[str, F64, s
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def metrics_vs_delay_figure(
+    path: Path,
+    series: Mapping[str, tuple[str, Mapping[str, tuple[Sequence[float], Sequence[float]]]]],
+) -> Path:
+    """One panel per metric against the one-way delay, one line per setting."""
+    n = len(series)
+    cols = 3
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    for ax, (label, lines) in zip(axes.flat, series.values(), strict=False):
+        for setting, (delays, values) in lines.items():
+            x = np.maximum(np.asarray(delays, dtype=float), 0.5)  # 0 ms drawn at 0.5 on log x
+            ax.plot(x, values, "o-", label=setting, ms=3)
+        ax.set_xscale("log")
+        ax.set_xlabel("one-way delay [ms] (0 at 0.5)")
+        ax.set_title(label, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def contact_traces_figure(
+    path: Path, traces: Sequence[tuple[str, F64, F64, F64, F64, F64]], title: str
+) -> Path:
+    """Slave and master positions and measured and rendered forces, per setting."""
+    fig, axes = plt.subplots(
+        2, len(traces), figsize=(5.5 * len(traces), 5.0), squeeze=False, sharex=True
+    )
+    for j, (setting, t, xs, xm, fs, fr) in enumerate(traces):
+        axes[0][j].plot(t, 1e3 * xs, label="slave")
+        axes[0][j].plot(t, 1e3 * xm, "--", label="master (command)")
+        axes[0][j].set_title(f"{setting}: positions")
+        axes[0][j].set_ylabel("[mm]")
+        axes[0][j].legend(fontsize=7)
+        axes[1][j].plot(t, fs, label="measured at the slave")
+        axes[1][j].plot(t, fr, "--", label="rendered on the master")
+        axes[1][j].set_ylabel("[N]")
+        axes[1][j].set_xlabel("time [s]")
+        axes[1][j].legend(fontsize=7)
+        for ax in (axes[0][j], axes[1][j]):
+            ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -4,7 +4,8 @@ Every figure is measured in this run, with its baseline beside it:
 
 - real time: master and slave as two processes over Zenoh TCP on loopback at 1 kHz for
   ``rt_duration_s``; the share of ticks that started within 0.5 ms of their deadline on each side
-  and the p99 lateness;
+  and the p99 lateness; then the same run with both sides streaming to Rerun files
+  (``--rerun save=``), the ``rerun_*`` figures;
 - lockstep: simulated seconds per wall second of the same TMKT trial in one process (in-memory
   link) and across two processes over Zenoh, beside the slave station alone (no link, no master)
   and a bare ``mj_step`` loop of the same scene;
@@ -40,8 +41,14 @@ def _free_port() -> int:
         return port
 
 
-def _two_processes(clock: str, duration_s: float, folder: Path) -> dict[str, dict[str, Any]]:
-    """Run master and slave as two processes; return their statistics files."""
+def _two_processes(
+    clock: str, duration_s: float, folder: Path, extra: tuple[str, ...] = (), name: str = ""
+) -> dict[str, dict[str, Any]]:
+    """Run master and slave as two processes; return their statistics files.
+
+    ``extra`` is added to both command lines (e.g. ``--rerun save=...``); ``name`` names the
+    run's output folder (default: the clock).
+    """
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     session = f"bench-{clock}-{port}"
@@ -53,8 +60,8 @@ def _two_processes(clock: str, duration_s: float, folder: Path) -> dict[str, dic
     master_cfg.write_text(
         f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{endpoint}"]\n'
     )
-    out = folder / clock
-    common = ["--clock", clock, "--out", str(out)]
+    out = folder / (name or clock)
+    common = ["--clock", clock, "--out", str(out), *extra]
     slave_extra = duration_s + (3.0 if clock == "realtime" else 0.0)
     argv = [sys.executable, "-m", "telerehab.cli"]
     procs = [
@@ -116,7 +123,8 @@ def run_link_bench(
     Returns:
         The figures; the keys the issue names are ``rt_on_time_pct_master``,
         ``rt_on_time_pct_slave``, ``rt_p99_late_ms``, ``lockstep_inproc_rtf``,
-        ``lockstep_zenoh_rtf`` and ``rtt_ratio_vs_raw_zenoh``.
+        ``lockstep_zenoh_rtf`` and ``rtt_ratio_vs_raw_zenoh``; with Rerun saving to a file on
+        both sides, ``rerun_on_time_pct_master`` and ``rerun_on_time_pct_slave``.
     """
     result: dict[str, Any] = {}
     mcfg = MasterConfig()
@@ -135,6 +143,12 @@ def run_link_bench(
             role: lockstep[role]["sections"]["link_in_s"] for role in ("master", "slave")
         }
         realtime = _two_processes("realtime", rt_duration_s, folder)
+        # The same real-time run with both sides streaming to Rerun files (the relay thread in
+        # each control process, the logging in a worker process per side).
+        rerun = ("--rerun", f"save={folder}/rrd/{{role}}.rrd")
+        with_rerun = _two_processes("realtime", rt_duration_s, folder, rerun, "realtime-rerun")
+        rrd_bytes = {role: (folder / "rrd" / f"{role}.rrd").stat().st_size
+                     for role in ("master", "slave")}
     for role in ("master", "slave"):
         timing = realtime[role]["timing"]
         result[f"rt_on_time_pct_{role}"] = timing["on_time_pct"]
@@ -142,12 +156,20 @@ def run_link_bench(
         result[f"rt_overruns_{role}"] = timing["overruns"]
         result[f"rt_ticks_{role}"] = timing["ticks"]
     result["rt_p99_late_ms"] = max(result["rt_p99_late_ms_master"], result["rt_p99_late_ms_slave"])
+    for role in ("master", "slave"):
+        timing = with_rerun[role]["timing"]
+        result[f"rerun_on_time_pct_{role}"] = timing["on_time_pct"]
+        result[f"rerun_p99_late_ms_{role}"] = timing["p99_late_ms"]
+        result[f"rerun_overruns_{role}"] = timing["overruns"]
+        result[f"rerun_rrd_mb_{role}"] = rrd_bytes[role] / 1e6
     result["rt_one_way_delay_p50_ms"] = realtime["slave"]["link"]["wall_delay_ms"]["p50_ms"]
     rtt = run_rtt_bench(n_samples=rtt_samples)
     result.update({key if key.startswith("rtt") else f"rtt_{key}": v for key, v in rtt.items()})
     result["targets"] = {
         "rt_on_time_pct >= 99.5": min(result["rt_on_time_pct_master"],
                                       result["rt_on_time_pct_slave"]) >= 99.5,
+        "rerun_on_time_pct >= 99.5": min(result["rerun_on_time_pct_master"],
+                                         result["rerun_on_time_pct_slave"]) >= 99.5,
         "lockstep_inproc_rtf >= 10": result["lockstep_inproc_rtf"] >= 10.0,
         "lockstep_zenoh_rtf >= 5": result["lockstep_zenoh_rtf"] >= 5.0,
         "rtt_ratio_vs_raw_zenoh <= 1.5": result["rtt_ratio_vs_raw_zenoh"] <= 1.5,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -112,7 +112,7 @@ Progress = Callable[[str], None]
 
 
 def demonstrations_of(
-    dataset: Dataset, infos: list[EpisodeInfo], cfg: LearnConfig
+    dataset: Dataset, infos: Sequence[EpisodeInfo], cfg: LearnConfig
 ) -> list[Demonstration]:
     """The slave's position and velocity of each episode, prepared for learning."""
     demos = []

@@ -202,7 +202,7 @@ class StiffnessModel:
                 self.c_therapist[:, 0].copy(),
             )
             object.__setattr__(self, "_scalar", cached)
-        return cached  # type: ignore[no-any-return]
+        return cached
 
     def force_n(self, x_m: F64) -> F64:
         """Eq. (6) (plus the offsets for ``affine``), bounded: f_T for positions (M, P) → (M, P)."""

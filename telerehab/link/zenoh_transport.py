@@ -20,6 +20,7 @@ from telerehab.link.transport import (
     advertise_once,
     poll_until_deadline,
 )
+from telerehab.link.zenoh_security import SECURE_PROTOCOL, ZenohSecurity
 
 _LOG = logging.getLogger(__name__)
 
@@ -61,6 +62,9 @@ class ZenohConfig:
         subscriber_channel: ``"ring"`` or ``"fifo"`` (see :data:`SubscriberChannel`).
         subscription_capacity: samples each subscriber's channel holds.
         express: publish without batching (lower latency at high rate, more packets).
+        security: mutual TLS and access control, or None (the link is as the file makes it).
+            With it, every endpoint must be ``tls/...`` and multicast scouting off: a secure
+            session never opens a plain link.
     """
 
     mode: ZenohMode
@@ -71,6 +75,7 @@ class ZenohConfig:
     subscriber_channel: SubscriberChannel = "ring"
     subscription_capacity: int = DEFAULT_SUBSCRIPTION_CAPACITY
     express: bool = True
+    security: ZenohSecurity | None = None
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -102,6 +107,12 @@ class ZenohConfig:
         check_choice(owner, "subscriber_channel", self.subscriber_channel, SUBSCRIBER_CHANNELS)
         check_int(owner, "subscription_capacity", self.subscription_capacity, 1, 10**7)
         check_bool(owner, "express", self.express)
+        if self.security is not None:
+            if not isinstance(self.security, ZenohSecurity):
+                raise ConfigError(
+                    f"{owner}.security={self.security!r} is invalid; allowed: a ZenohSecurity"
+                )
+            self._check_secure()
         if self.mode == "client":
             if self.listen_endpoints:
                 raise ConfigError(
@@ -115,6 +126,23 @@ class ZenohConfig:
                 )
 
 
+    def _check_secure(self) -> None:
+        """Refuse what would let a secure session open or offer a plain link."""
+        owner = type(self).__name__
+        for name in ("listen_endpoints", "connect_endpoints"):
+            for endpoint in getattr(self, name):
+                if not endpoint.startswith(f"{SECURE_PROTOCOL}/"):
+                    raise ConfigError(
+                        f"{owner}.{name} holds {endpoint!r} with security on; allowed: "
+                        f"'{SECURE_PROTOCOL}/<address>' only (never a plain link)"
+                    )
+        if self.multicast_scouting:
+            raise ConfigError(
+                f"{owner}.multicast_scouting=True with security on; allowed: False (peers are "
+                "named by their endpoints, never discovered)"
+            )
+
+
 def build_zenoh_config(config: ZenohConfig) -> zenoh.Config:
     """Turn a :class:`ZenohConfig` into a ``zenoh.Config``.
 
@@ -123,7 +151,9 @@ def build_zenoh_config(config: ZenohConfig) -> zenoh.Config:
 
     Returns:
         The Zenoh configuration, with ``mode``, ``listen/endpoints``, ``connect/endpoints``
-        and ``scouting/multicast/enabled`` set explicitly.
+        and ``scouting/multicast/enabled`` set explicitly, and with ``security``, the TLS
+        keys, ``transport/link/protocols = ["tls"]`` and ``access_control`` (written last: the
+        config file cannot override them).
 
     Raises:
         ConfigError: if the config file cannot be read or Zenoh refuses a value.
@@ -148,6 +178,12 @@ def build_zenoh_config(config: ZenohConfig) -> zenoh.Config:
             zenoh_config.insert_json5(key, json.dumps(value))
         except zenoh.ZError as exc:
             raise ConfigError(f"Zenoh refuses {key}={value!r}: {exc}") from exc
+    if config.security is not None:
+        for key, text in config.security.settings():
+            try:
+                zenoh_config.insert_json5(key, text)
+            except zenoh.ZError as exc:
+                raise ConfigError(f"Zenoh refuses {key}={text}: {exc}") from exc
     return zenoh_config
 
 
@@ -282,10 +318,11 @@ class ZenohTransport(Transport):
         self._subscriptions: list[ZenohSubscription] = []
         self._closed = False
         _LOG.info(
-            "zenoh session open: mode=%s listen=%s connect=%s",
+            "zenoh session open: mode=%s listen=%s connect=%s link=%s",
             config.mode,
             config.listen_endpoints,
             config.connect_endpoints,
+            "mutual TLS + access control" if config.security else "as configured",
         )
 
     @property

@@ -83,6 +83,9 @@ class RehabSim:
             m.dof_frictionloss[dof] = cfg.drawer.coulomb_friction_n
             m.dof_damping[dof] = cfg.drawer.viscous_damping_n_s_m
             m.jnt_stiffness[j.id] = cfg.drawer.closing_spring_n_m
+            if cfg.drawer.blocked_at_m > 0.0:
+                # An obstacle: the slide's upper limit moves in (same stiff limit constraint).
+                m.jnt_range[j.id, 1] = min(float(m.jnt_range[j.id, 1]), cfg.drawer.blocked_at_m)
             m.qpos_spring[self.drawer_qpos_adr] = 0.0
             self.weld_id = m.equality("ee_to_handle").id
         else:

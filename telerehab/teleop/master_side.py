@@ -11,6 +11,7 @@ from typing import Final
 import numpy as np
 
 from telerehab.config.master import MasterConfig
+from telerehab.control.passivity import MasterPassivity
 from telerehab.haptics.hd2 import HapticDevice
 from telerehab.haptics.reflection import ForceReflection
 from telerehab.humans.operator import Operator, OperatorView
@@ -46,6 +47,10 @@ MASTER_COLUMNS: Final = (
     "feedback_age_s",
     "link_up",
     "accepted",
+    "energy_in_j",
+    "energy_out_j",
+    "pc_dissipated_j",
+    "pc_damping_n_s_m",
 )
 """Columns of the master's signal table, per tick (positions of the handle in device
 coordinates; command and seen positions in task coordinates)."""
@@ -103,6 +108,10 @@ class MasterSide:
         self._force_alpha = 1.0 - math.exp(-2.0 * math.pi * cut_hz * self.dt_s)
         self.resumed_at_m: float | None = None
         """The drawer opening at which this master took over a running session, if it did."""
+        self.passivity = MasterPassivity(cfg.passivity, self.dt_s)
+        """The passivity controller (variable damper) on the rendered force."""
+        self._pc_on = cfg.passivity.enabled
+        self._flags = _ENABLE | (int(CommandFlags.PASSIVITY) if self._pc_on else 0)
 
     def stats(self) -> LinkStats:
         """The feedback receiver's statistics."""
@@ -138,6 +147,11 @@ class MasterSide:
         self._force_f += self._force_alpha * (force_e - self._force_f)
         rendered = self.reflection.render_n(self._force_f)
         device = self.device
+        if self._pc_on:
+            if fb is not None:
+                self.passivity.port.receive(fb.energy_in_j, fb.energy_out_j)
+            # F_m opposes positive motion of the handle: minus the force rendered on it.
+            rendered = -self.passivity.force(-rendered, device.velocity_m_s)
         reflection = self.reflection
         if self._first_tick is None:
             time_s = 0.0
@@ -171,6 +185,10 @@ class MasterSide:
                 age_s if fb is not None else float("nan"),
                 1.0 if up else 0.0,
                 float(inbox.accepted),
+                self.passivity.port.e_in_j,
+                self.passivity.port.e_out_j,
+                self.passivity.dissipated_j,
+                self.passivity.damping_n_s_m,
             )
         )
         command = CommandMsg(
@@ -182,9 +200,9 @@ class MasterSide:
             sender_wall_time_ns=wall_ns,
             position_m=x_cmd,
             velocity_m_s=v_cmd,
-            energy_in_j=0.0,
-            energy_out_j=0.0,
-            flags=_ENABLE,
+            energy_in_j=self.passivity.port.e_in_j,
+            energy_out_j=self.passivity.port.e_out_j,
+            flags=self._flags,
             epoch=self.epoch,
         )
         self._seq += 1

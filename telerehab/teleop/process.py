@@ -10,10 +10,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from telerehab import __version__
-from telerehab.config.link import LinkConfig
+from telerehab.config.link import LinkConfig, zenoh_config_for
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.link.endpoint import Role
@@ -25,6 +25,10 @@ from telerehab.teleop.ports import LinkPort, LockstepPort, RealtimePort
 from telerehab.teleop.session import build_operator, make_port
 from telerehab.teleop.slave_side import SlaveSide
 from telerehab.timing.clock import ClockMode, make_clock, prepare_realtime_thread
+from telerehab.viz.spec import SinkSpec
+
+if TYPE_CHECKING:
+    from telerehab.viz.live import LiveSource
 
 _LOG = logging.getLogger(__name__)
 
@@ -132,6 +136,23 @@ def _handshake(transport: ZenohTransport, port: LinkPort, link: LinkConfig, role
     transport.wait_matched(key, link.start_timeout_s)
 
 
+def _live_source(
+    side: MasterSide | SlaveSide,
+    master_cfg: MasterConfig | None,
+    slave_cfg: SlaveConfig | None,
+    mode: ClockMode,
+    port: LinkPort,
+) -> LiveSource:
+    """What the live stream reads of this side (its table, link, joint positions)."""
+    from telerehab.viz.live import master_source, slave_source
+
+    if isinstance(side, SlaveSide):
+        assert slave_cfg is not None
+        return slave_source(side, slave_cfg, mode, lambda: port.lost)
+    assert master_cfg is not None
+    return master_source(side, master_cfg, mode, lambda: port.lost)
+
+
 def run_process(
     role: Role,
     *,
@@ -142,6 +163,8 @@ def run_process(
     stop: threading.Event,
     participant: int = 0,
     trial: int = 0,
+    rerun: SinkSpec | None = None,
+    rerun_bind: str = "127.0.0.1",
 ) -> ProcessReport:
     """Run one side until its duration ends or ``stop`` is set; save its signals.
 
@@ -158,9 +181,16 @@ def run_process(
         stop: set to end the run cleanly.
         participant: which simulated participant (master).
         trial: which trial (master).
+        rerun: where to stream the side live (None or ``off``: nowhere); the Rerun work runs
+            in a worker process fed by a relay thread, never on the control thread.
+        rerun_bind: the address ``serve`` listens on.
 
     Returns:
         The report (also logged).
+
+    Raises:
+        CertificateError: with ``link.security`` on, before anything starts, if this side's
+            CA, certificate or key is missing or wrong (for its role, its session, now).
     """
     side: MasterSide | SlaveSide
     if role == "master":
@@ -171,6 +201,7 @@ def run_process(
         assert slave_cfg is not None
         cfg_link, clock_cfg = slave_cfg.link, slave_cfg.clock
         period_s, seed = slave_cfg.sim.timestep_s, slave_cfg.seed
+    zenoh_cfg = zenoh_config_for(cfg_link, role)  # first: a wrong certificate starts nothing
     mode = clock_cfg.mode
     realtime = mode == "realtime"
     total_s = FOREVER_S if duration_s is None else duration_s
@@ -183,10 +214,17 @@ def run_process(
     else:
         assert slave_cfg is not None
         side = SlaveSide(slave_cfg, realtime=realtime, capacity_ticks=capacity)
-    transport = ZenohTransport(cfg_link.network.zenoh())
+    live = None
+    if rerun is not None and rerun.enabled:
+        from telerehab.viz.live import LiveStream
+
+        live = LiveStream(rerun, session_id=cfg_link.session_id, label=role, bind=rerun_bind)
+    transport = ZenohTransport(zenoh_cfg)
     port: LinkPort | None = None
     try:
         port = make_port(transport, cfg_link, role, mode, period_s, seed)
+        if live is not None:
+            live.attach(_live_source(side, master_cfg, slave_cfg, mode, port))
         if role == "master" or not realtime:
             _handshake(transport, port, cfg_link, role)
         clock = make_clock(mode, period_s, clock_cfg.on_time_tolerance_s)
@@ -197,6 +235,8 @@ def run_process(
         if port is not None:
             port.close()
         transport.close()
+        if live is not None:
+            live.close()
     report = ProcessReport(
         role=role,
         session_id=cfg_link.session_id,

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import logging
+import math
 import secrets
 import time
 from typing import Final
 
 from telerehab.config.slave import SlaveConfig
+from telerehab.control.passivity import SlavePassivity
 from telerehab.link.codec import encode
 from telerehab.link.messages import (
     FORCE_LIMIT_N,
@@ -42,6 +44,9 @@ SLAVE_COLUMNS: Final = (
     "hold",
     "limits_active",
     "accepted",
+    "energy_in_j",
+    "energy_out_j",
+    "pc_dissipated_j",
 )
 """Columns of the slave's signal table: what was applied (after safety), per tick."""
 
@@ -93,6 +98,13 @@ class SlaveSide:
         self.hold_events: list[tuple[float, str]] = []
         """(sim time [s], reason) of every hold entered and every resume."""
         self.last_state: StationState | None = None
+        self.passivity = SlavePassivity(cfg.passivity, self.dt_s)
+        """The passivity controller on the velocity command (it only observes when off)."""
+        self._pc_on = cfg.passivity.enabled
+        self._force_n = 0.0
+        # The PC accounts the port power with the force low-passed as the master renders it,
+        # so both ends of the channel see the same force signal (and its noise does not chatter).
+        self._pc_alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.passivity.force_filter_hz * self.dt_s)
         self.station.hold(True)
 
     @property
@@ -133,6 +145,16 @@ class SlaveSide:
                 _LOG.info("slave engaged at t=%.3f s (epoch %d)", station.sim.time_s, cmd.epoch)
             drift_m = cmd.position_m + self._offset_m - station.s_ref_m
             velocity_cmd = cmd.velocity_m_s + self.drift_gain_1_s * drift_m
+            if self._pc_on:
+                # The PC's velocity cut lets the slave fall behind; the drift term that brings
+                # it back is bounded so that, when energy returns, it does not lunge.
+                correction = self.drift_gain_1_s * drift_m
+                limit = self.cfg.passivity.max_drift_speed_m_s
+                correction = limit if correction > limit else max(correction, -limit)
+                velocity_cmd = cmd.velocity_m_s + correction
+                # F_s opposes positive motion: minus the last measured force on the grip.
+                self.passivity.port.receive(cmd.energy_in_j, cmd.energy_out_j)
+                velocity_cmd = self.passivity.velocity(velocity_cmd, -self._force_n)
         else:
             if self._engaged:
                 self._engaged = False
@@ -149,11 +171,15 @@ class SlaveSide:
             velocity_cmd = 0.0
         state = station.tick(velocity_cmd_m_s=velocity_cmd)
         self.last_state = state
+        self._force_n += self._pc_alpha * (state.force_n - self._force_n)
+        port = self.passivity.port
         flags = 0
         if not self._engaged:
             flags |= FeedbackFlags.SAFE_HOLD
         if state.limits_active:
             flags |= FeedbackFlags.LIMIT_ACTIVE
+        if self._pc_on:
+            flags |= FeedbackFlags.PASSIVITY
         self.table.append(
             (
                 float(tick),
@@ -173,6 +199,9 @@ class SlaveSide:
                 0.0 if self._engaged else 1.0,
                 1.0 if state.limits_active else 0.0,
                 float(inbox.accepted),
+                port.e_in_j,
+                port.e_out_j,
+                self.passivity.dissipated_j,
             )
         )
         feedback = FeedbackMsg(
@@ -186,8 +215,8 @@ class SlaveSide:
             position_m=state.s_m,
             velocity_m_s=_clip(state.sd_m_s, VELOCITY_LIMIT_M_S),
             drawer_position_m=state.drawer_m,
-            energy_in_j=0.0,
-            energy_out_j=0.0,
+            energy_in_j=port.e_in_j,
+            energy_out_j=port.e_out_j,
             flags=int(flags),
             epoch=self.epoch,
         )

@@ -78,8 +78,9 @@ def test_a_bad_plan_is_refused_with_the_field() -> None:
 
 @pytest.mark.slow
 def test_realtime_tmkt_trial_over_two_processes_is_recorded(tmp_path: Path) -> None:
-    from telerehab.cli import main
     from teleop.procs import free_port, session_name, write_configs
+
+    from telerehab.cli import main
 
     port = free_port()
     slave_toml, master_toml = write_configs(

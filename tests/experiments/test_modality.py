@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow
 def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("modality") / "run"
     code = main(["experiment", "modality", "--participants", str(PARTICIPANTS), "--trials",
-                 str(TRIALS), "--seed", "11", "--out", str(out), "--quiet", "--rerun", "off"])
+                 str(TRIALS), "--seed", "11", "--out", str(out), "--quiet"])  # saves a recording
     assert code == 0
     return out
 
@@ -89,3 +89,20 @@ def test_a_damaged_model_is_refused_with_one_line(tmp_path: Path,
     assert main(["imitate", "--model", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(bad) in err
+
+
+def test_the_recording_holds_the_learned_models_and_every_trial(run: Path) -> None:
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(run / "recording.rrd")
+    (entry,) = reader.recordings()
+    assert entry.recording_id == "modality-11"
+    paths = set(reader.store().schema().entity_paths())
+    for p in range(1, PARTICIPANTS + 1):
+        for m in ("rmkt", "tmkt"):
+            base = f"/learning/p{p}/{m}"
+            for leaf in ("gmm/sigma1", "gmm/sigma2", "gmr/mean", "gmr/lower_2sigma",
+                         "gmr/upper_2sigma", "demonstrations", "imitation"):
+                assert f"{base}/{leaf}" in paths, f"{base}/{leaf}"
+            for k in range(1, TRIALS + 1):  # each trial on its own entity path
+                assert f"/demonstrations/p{p}/{m}/trial{k}/force_n" in paths

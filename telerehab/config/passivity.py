@@ -1,0 +1,52 @@
+"""The time-domain passivity section shared by the master's and the slave's configuration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from telerehab.config.loader import bounded, check_bounds
+
+PassivityMode = Literal["off", "tdpa"]
+
+
+@dataclass(frozen=True, slots=True)
+class PassivityConfig:
+    """Time-domain passivity settings (identical on both sides).
+
+    Attributes:
+        mode: ``off`` (direct force reflection as is) or ``tdpa``.
+        energy_tolerance_j: E_tol [J], the stated tolerance on each port's observed energy.
+        max_damping_n_s_m: largest damping the master PC adds [N·s/m].
+        velocity_deadband_m_s: below this |v_m| the master PC does not act [m/s].
+        min_force_n: below this |F_s| the slave PC does not divide by it [N] (it stops the
+            motion instead when energy is short).
+        force_filter_hz: the slave PC accounts power with F_s low-passed at this corner [Hz],
+            the force as the master renders it (``reflection.force_filter_hz``, 30 Hz).
+        energy_use_time_s: τ: when energy is short, a PC lets out at most (what is left)/τ per
+            second, so the output fades smoothly instead of switching every tick; must be at
+            least the control period for the guarantee (the loader's bound keeps it > 0).
+        max_drift_speed_m_s: with TDPA on, the slave's drift compensation adds at most this
+            speed [m/s] (it catches up with the master without lunging when energy returns).
+    """
+
+    mode: PassivityMode = "off"
+    energy_tolerance_j: float = bounded(1e-3, ge=0.0, le=1.0)
+    max_damping_n_s_m: float = bounded(500.0, gt=0.0, le=1e5)
+    velocity_deadband_m_s: float = bounded(1e-3, gt=0.0, le=1.0)
+    min_force_n: float = bounded(0.05, gt=0.0, le=100.0)
+    force_filter_hz: float = bounded(30.0, gt=0.0, le=500.0)
+    energy_use_time_s: float = bounded(0.05, gt=0.0, le=10.0)
+    max_drift_speed_m_s: float = bounded(0.03, ge=0.0, le=1.0)
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+        if self.mode not in ("off", "tdpa"):
+            from telerehab.errors import ConfigError
+
+            raise ConfigError(f"passivity.mode = {self.mode!r}; available: off, tdpa")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the passivity controllers act."""
+        return self.mode == "tdpa"
