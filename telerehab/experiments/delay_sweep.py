@@ -39,8 +39,8 @@ OPENED_M: Final = 0.24
 BLOCKED_AT_M: Final = 0.20
 """The stiff-contact condition: an obstacle stops the drawer here while the therapist pushes on."""
 OSCILLATION_WINDOW_S: Final = 2.0
+OSCILLATION_SMOOTH_S: Final = 0.5
 OSCILLATION_FORCE_N: Final = 5.0
-OSCILLATION_POSITION_M: Final = 0.005
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,28 +112,39 @@ def link_configs(
     return m, s
 
 
-def oscillation(signal: F64, window: int) -> float:
-    """Peak-to-peak of ``signal`` over its last ``window`` samples."""
-    tail = signal[-window:]
-    return float(tail.max() - tail.min()) if tail.size else 0.0
+def oscillation(signal: F64, window: int, smooth: int) -> float:
+    """Peak-to-peak of what is faster than ``smooth`` samples in the last ``window`` samples.
+
+    The signal minus its centred moving average over ``smooth`` samples: a slow creep (the
+    therapist's correction still integrating, the handle drifting to its stop) is not an
+    oscillation; what changes within a fraction of a second is.
+    """
+    tail = np.asarray(signal[-window:], dtype=np.float64)
+    if tail.size <= smooth or smooth < 2:
+        return 0.0
+    mean = np.convolve(tail, np.ones(smooth) / smooth, mode="valid")
+    half = smooth // 2
+    resid = tail[half : half + mean.size] - mean
+    return float(resid.max() - resid.min())
 
 
 def contact_metrics(master: MasterSide, slave: SlaveSide, force_limit_n: float) -> dict[str, Any]:
     """Figures of the stiff-contact trial and the stability verdict (rule in the README).
 
-    Unstable when the interaction force reached the slave's force limit, or when the force or
-    the master handle still oscillates over the last 2 s (peak-to-peak above 5 N or 5 mm)
+    Unstable when the interaction force reached the slave's force limit, or when the force
+    still oscillates over the last 2 s (peak-to-peak about its 0.5 s moving average above 5 N)
     while the therapist pushes steadily.
     """
     st, mt = slave.table, master.table
     force = st.column("force_n")
     window = round(OSCILLATION_WINDOW_S / slave.dt_s)
-    f_osc = oscillation(force, window)
-    h_osc = oscillation(mt.column("handle_m"), window)
+    smooth = round(OSCILLATION_SMOOTH_S / slave.dt_s)
+    f_osc = oscillation(force, window, smooth)
+    h_osc = oscillation(mt.column("handle_m"), window, smooth)
     peak = float(np.abs(force).max())
-    unstable = (
-        peak >= force_limit_n or f_osc > OSCILLATION_FORCE_N or h_osc > OSCILLATION_POSITION_M
-    )
+    # The handle's wiggle is reported, not judged: with the rendered force saturated at the
+    # device's limit the operator's own motor noise moves it (measured: 7 mm at 0 ms delay).
+    unstable = peak >= force_limit_n or f_osc > OSCILLATION_FORCE_N
     return {
         "peak_force_n": peak,
         "force_oscillation_n": f_osc,
@@ -248,9 +259,10 @@ def run_delay_sweep(
         "force_limit_n": limit,
         "stability_rule": (
             "unstable if the interaction force reaches the slave's force limit, or if in the "
-            "stiff-contact trial the force or the master handle still oscillates over the last "
-            f"{OSCILLATION_WINDOW_S:g} s (peak-to-peak > {OSCILLATION_FORCE_N:g} N or "
-            f"> {1e3 * OSCILLATION_POSITION_M:g} mm) while the therapist pushes steadily"
+            "stiff-contact trial the force still oscillates over the last "
+            f"{OSCILLATION_WINDOW_S:g} s (peak-to-peak about its "
+            f"{OSCILLATION_SMOOTH_S:g} s moving average > {OSCILLATION_FORCE_N:g} N) while the "
+            "therapist pushes steadily"
         ),
         "rows": rows,
         "smallest_unstable_delay_ms": {

@@ -32,6 +32,8 @@ from telerehab.link.impairment import Impairment
 from telerehab.link.keys import KEY_PREFIX, validate_session_id
 from telerehab.link.transport import Subscription, Transport
 
+_unpackb: Final = msgpack.unpackb
+
 FINAL_TICK: Final = 2**62
 """Tick of a side's last frame: "I will send nothing more"."""
 _NS_PER_S: Final = 1_000_000_000
@@ -95,6 +97,10 @@ class LockstepLink:
         self._order = 0
         self._peer_done = -1
         self._outbox: list[list[Any]] = []
+        self._pack_frame = msgpack.Packer(use_bin_type=True).pack
+        self._publish = transport.publish
+        self._drain = self._subscription.drain
+        self._schedule = impairment.schedule
         self._frames_sent = 0
         self._closed = False
         self.wait_s = 0.0
@@ -138,12 +144,14 @@ class LockstepLink:
             LinkTimeoutError: if the peer sent no frame for ``peer_timeout_s``.
             MessageError: if a frame is malformed or the peer's period differs.
         """
-        need = tick - self._lookahead
-        if self._peer_done < need:
-            self._wait_for(need)
-        else:
-            self._absorb(self._subscription.drain())
+        frames = self._drain()
+        if frames:
+            self._absorb(frames)
+        if self._peer_done < tick - self._lookahead:
+            self._wait_for(tick - self._lookahead)
         held = self._held
+        if not held or held[0][0] > tick:
+            return []
         due: list[bytes] = []
         while held and held[0][0] <= tick:
             due.append(heapq.heappop(held)[2])
@@ -159,10 +167,10 @@ class LockstepLink:
         Returns:
             True if it will be delivered, False if the impairment lost it.
         """
-        due = self._impairment.schedule(tick)
+        due = self._schedule(tick)
         if due is None:
             return False
-        self._outbox.append([int(due), payload])
+        self._outbox.append([due if type(due) is int else int(due), payload])
         return True
 
     def end(self, tick: int) -> None:
@@ -171,10 +179,9 @@ class LockstepLink:
         Args:
             tick: the tick just computed.
         """
-        frame: bytes = msgpack.packb(
-            [tick, self._period_ns, self._min_delay, self._outbox], use_bin_type=True
-        )
-        self._transport.publish(self._out_key, frame)
+        # One Packer per link (what msgpack.packb builds per call), the same bytes.
+        frame: bytes = self._pack_frame([tick, self._period_ns, self._min_delay, self._outbox])
+        self._publish(self._out_key, frame)
         self._outbox = []
         self._frames_sent += 1
 
@@ -205,11 +212,11 @@ class LockstepLink:
         self.wait_s += time.perf_counter() - start
 
     def _absorb(self, frames: list[bytes]) -> None:
+        held = self._held
         for raw in frames:
             try:
-                tick, period_ns, min_delay, items = msgpack.unpackb(
-                    raw, use_list=True, raw=False
-                )
+                # use_list=True and raw=False are msgpack's defaults (keywords cost a parse).
+                tick, period_ns, min_delay, items = _unpackb(raw)
                 if period_ns != self._period_ns and tick != FINAL_TICK:
                     raise MessageError(
                         f"lockstep: the peer's period is {period_ns} ns, this side's "
@@ -219,7 +226,14 @@ class LockstepLink:
                     raise MessageError(f"lockstep: the peer's min_delay_ticks {min_delay!r} < 1")
                 self._lookahead = min_delay
                 for due, payload in items:
-                    heapq.heappush(self._held, (int(due), self._order, bytes(payload)))
+                    heapq.heappush(
+                        held,
+                        (
+                            due if type(due) is int else int(due),
+                            self._order,
+                            payload if type(payload) is bytes else bytes(payload),
+                        ),
+                    )
                     self._order += 1
             except (ValueError, TypeError, msgpack.UnpackException) as exc:
                 raise MessageError(

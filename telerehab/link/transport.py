@@ -127,22 +127,23 @@ class InMemoryHub:
     def __init__(self) -> None:
         """Create an empty hub."""
         self._lock = threading.Lock()
-        self._subscriptions: dict[str, list[InMemorySubscription]] = {}
+        # Per key an immutable tuple, replaced whole under the lock: a publisher reads it
+        # without locking (one dict lookup is atomic) and never sees a half-updated list.
+        self._subscriptions: dict[str, tuple[InMemorySubscription, ...]] = {}
 
     def _attach(self, key: str, subscription: "InMemorySubscription") -> None:
         with self._lock:
-            self._subscriptions.setdefault(key, []).append(subscription)
+            self._subscriptions[key] = (*self._subscriptions.get(key, ()), subscription)
 
     def _detach(self, key: str, subscription: "InMemorySubscription") -> None:
         with self._lock:
-            subscribers = self._subscriptions.get(key, [])
+            subscribers = list(self._subscriptions.get(key, ()))
             if subscription in subscribers:
                 subscribers.remove(subscription)
+                self._subscriptions[key] = tuple(subscribers)
 
     def _deliver(self, key: str, payload: bytes) -> None:
-        with self._lock:
-            subscribers = tuple(self._subscriptions.get(key, ()))
-        for subscription in subscribers:
+        for subscription in self._subscriptions.get(key, ()):
             subscription._put(payload)
 
 
@@ -160,7 +161,9 @@ class InMemorySubscription(Subscription):
         self._hub = hub
         self._key = key
         self._queue: deque[bytes] = deque(maxlen=capacity)
-        self._ready = threading.Condition()
+        self._lock = threading.Lock()
+        self._ready = threading.Condition(self._lock)
+        self._waiting = 0  # threads in wait(): a put notifies only when there are some
         self._overflowed = 0
         self._closed = False
         hub._attach(key, self)
@@ -172,15 +175,23 @@ class InMemorySubscription(Subscription):
 
     def drain(self) -> list[bytes]:
         """See :meth:`Subscription.drain`."""
-        with self._ready:
-            payloads = list(self._queue)
-            self._queue.clear()
+        with self._lock:
+            queue = self._queue
+            if not queue:
+                return []
+            payloads = list(queue)
+            queue.clear()
         return payloads
 
     def wait(self, timeout_s: float) -> list[bytes]:
         """See :meth:`Subscription.wait`."""
         with self._ready:
-            if not self._ready.wait_for(lambda: bool(self._queue), timeout=timeout_s):
+            self._waiting += 1
+            try:
+                arrived = self._ready.wait_for(lambda: bool(self._queue), timeout=timeout_s)
+            finally:
+                self._waiting -= 1
+            if not arrived:
                 raise LinkTimeoutError(
                     f"nothing received on {self._key!r} within timeout_s={timeout_s}"
                 )
@@ -195,11 +206,13 @@ class InMemorySubscription(Subscription):
             self._hub._detach(self._key, self)
 
     def _put(self, payload: bytes) -> None:
-        with self._ready:
-            if len(self._queue) == self._queue.maxlen:
+        with self._lock:
+            queue = self._queue
+            if len(queue) == queue.maxlen:
                 self._overflowed += 1
-            self._queue.append(payload)
-            self._ready.notify_all()
+            queue.append(payload)
+            if self._waiting:
+                self._ready.notify_all()
 
 
 class InMemoryTransport(Transport):
@@ -236,10 +249,11 @@ class InMemoryTransport(Transport):
 
     def publish(self, key: str, payload: bytes) -> None:
         """See :meth:`Transport.publish`."""
-        self._check_open()
+        if self._closed:
+            self._check_open()
         if key not in self._advertised:
             self.advertise(key)
-        self._hub._deliver(key, bytes(payload))
+        self._hub._deliver(key, payload if type(payload) is bytes else bytes(payload))
 
     def subscribe(self, key: str) -> InMemorySubscription:
         """See :meth:`Transport.subscribe`."""

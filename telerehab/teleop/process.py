@@ -223,13 +223,15 @@ def run_process(
     port: LinkPort | None = None
     try:
         port = make_port(transport, cfg_link, role, mode, period_s, seed)
-        if live is not None:
-            live.attach(_live_source(side, master_cfg, slave_cfg, mode, port))
         if role == "master" or not realtime:
             _handshake(transport, port, cfg_link, role)
         clock = make_clock(mode, period_s, clock_cfg.on_time_tolerance_s)
         if realtime:
             _LOG.info("%s: real-time tuning: %s", role, ", ".join(prepare_realtime_thread()))
+        if live is not None:
+            # Started after the tuning, the relay thread inherits the loop's priority: holding
+            # the GIL, it must not be preempted by other work while the loop waits for it.
+            live.attach(_live_source(side, master_cfg, slave_cfg, mode, port))
         result = run_loop(side, port, clock, n_ticks, stop)
     finally:
         if port is not None:

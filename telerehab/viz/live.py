@@ -56,7 +56,7 @@ F64 = NDArray[np.float64]
 
 DISPLAY_HZ: Final = 30.0
 """How often the relay wakes and snapshots the 3-D state (wall clock) [Hz]."""
-LIVE_SIGNAL_HZ: Final = 100.0
+LIVE_SIGNAL_HZ: Final = 0.0
 """Rate of the signal series sent to a viewer (``spawn``, ``connect``, ``serve``) [Hz]; a file
 (``save``) gets every tick."""
 SEND_EVERY: Final = 2

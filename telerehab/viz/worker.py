@@ -28,6 +28,24 @@ _NICE: Final = 10
 _LOG = logging.getLogger("telerehab.viz.worker")
 
 
+def _yield_the_cpu() -> None:
+    """Run only on CPU time the control loops leave: SCHED_IDLE on Linux, else nice +10.
+
+    Set before rerun is imported, so its threads (batcher, file writer, gRPC) inherit it.
+    """
+    idle = getattr(os, "SCHED_IDLE", None)
+    if idle is not None:
+        try:
+            os.sched_setscheduler(0, idle, os.sched_param(0))
+            return
+        except OSError:
+            pass
+    try:
+        os.nice(_NICE)
+    except OSError:  # pragma: no cover - raising one's own nice value is always allowed
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the worker; exit 0, or 2 with one line when the sink cannot be opened."""
     parser = argparse.ArgumentParser(prog="python -m telerehab.viz.worker")
@@ -38,10 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--signal-hz", type=float, default=0.0, help="0: every tick")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        os.nice(_NICE)
-    except OSError:  # pragma: no cover - raising one's own nice value is always allowed
-        pass
+    _yield_the_cpu()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from telerehab.viz.rerun_sink import RerunSink
     from telerehab.viz.session_logger import SessionLogger

@@ -1,0 +1,63 @@
+"""The delay sweep: without passivity the delayed stiff contact breaks the force limit, with it not."""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from telerehab.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("sweep") / "run"
+    assert main(["experiment", "delay-sweep", "--delays-ms", "0,50", "--trials", "1",
+                 "--out", str(out), "--quiet", "--rerun", "off"]) == 0
+    result: dict[str, Any] = json.loads((out / "report.json").read_text())
+    assert (out / "figures" / "metrics_vs_delay.png").stat().st_size > 10_000
+    assert (out / "figures" / "contact_largest_delay.png").stat().st_size > 10_000
+    return result
+
+
+def _row(report: dict[str, Any], delay: float, mode: str) -> dict[str, Any]:
+    (row,) = [r for r in report["rows"] if r["delay_ms"] == delay and r["passivity"] == mode]
+    return row
+
+
+def test_every_row_has_the_documented_keys(report: dict[str, Any]) -> None:
+    assert len(report["rows"]) == 4
+    for row in report["rows"]:
+        for key in ("delay_ms", "passivity", "stable", "rms_position_error_mm",
+                    "rms_force_error_n", "peak_force_n", "drawer_opened", "gmr_var_mean",
+                    "imitation_reached", "energy_dissipated_j"):
+            assert key in row, key
+
+
+def test_passivity_keeps_the_50_ms_contact_inside_the_force_limit(report: dict[str, Any]) -> None:
+    limit = report["force_limit_n"]
+    off, tdpa = _row(report, 50.0, "off"), _row(report, 50.0, "tdpa")
+    assert off["peak_force_n"] > limit and not off["stable"]
+    assert tdpa["peak_force_n"] < limit and tdpa["stable"]
+    assert tdpa["energy_dissipated_j"] > 0.0 and off["energy_dissipated_j"] == 0.0
+    assert tdpa["drawer_opened"] and tdpa["imitation_reached"]
+    assert report["smallest_unstable_delay_ms"]["off"] == 50.0
+    assert report["smallest_unstable_delay_ms"]["tdpa"] is None
+
+
+def test_without_delay_both_settings_are_stable(report: dict[str, Any]) -> None:
+    for mode in ("off", "tdpa"):
+        row = _row(report, 0.0, mode)
+        assert row["stable"] and row["drawer_opened"], row
+
+
+def test_the_same_seed_gives_the_same_report(tmp_path: Path) -> None:
+    texts = []
+    for name in ("a", "b"):
+        assert main(["experiment", "delay-sweep", "--delays-ms", "20", "--passivity", "tdpa",
+                     "--trials", "1", "--out", str(tmp_path / name), "--quiet",
+                     "--rerun", "off"]) == 0
+        texts.append((tmp_path / name / "report.json").read_text())
+    assert texts[0] == texts[1]
