@@ -1,4 +1,4 @@
-"""The delay sweep: without passivity the delayed stiff contact breaks the force limit, with it not."""
+"""Delay sweep: without passivity the delayed stiff contact breaks the force limit; with it, not."""
 
 import json
 from pathlib import Path
