@@ -56,7 +56,7 @@ F64 = NDArray[np.float64]
 
 DISPLAY_HZ: Final = 30.0
 """How often the relay wakes and snapshots the 3-D state (wall clock) [Hz]."""
-LIVE_SIGNAL_HZ: Final = 0.0
+LIVE_SIGNAL_HZ: Final = 100.0
 """Rate of the signal series sent to a viewer (``spawn``, ``connect``, ``serve``) [Hz]; a file
 (``save``) gets every tick."""
 SEND_EVERY: Final = 2
@@ -108,6 +108,7 @@ class _Cursor:
     stamp_columns: tuple[int, int, int]
     sent_rows: int = 0
     sent_events: int = 0
+    snapshot_rows: int = 0
     stamps: list[tuple[float, float, float]] = field(default_factory=list)
     poses: list[F64] = field(default_factory=list)
 
@@ -350,6 +351,9 @@ class LiveStream:
         n = table.rows
         if n == 0:
             return
+        if n == cursor.snapshot_rows:  # the loop has not moved since the last snapshot
+            return
+        cursor.snapshot_rows = n
         row = table.data[n - 1]
         tick, time_s, wall = cursor.stamp_columns
         cursor.stamps.append((row.item(tick), row.item(time_s), row.item(wall)))

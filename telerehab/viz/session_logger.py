@@ -66,10 +66,19 @@ class SessionLogger:
         signal_hz: rate of the ``signals`` and ``loop`` series [Hz]; 0 logs every tick. Below
             the loop rate, every k-th tick's row is logged and the lateness series keeps the
             worst tick of each k.
+        flush_s: least wall time between two :meth:`flush` calls that log [s].
     """
 
-    def __init__(self, sink: RerunSink, info: SourceInfo, *, signal_hz: float = 0.0) -> None:
+    def __init__(
+        self,
+        sink: RerunSink,
+        info: SourceInfo,
+        *,
+        signal_hz: float = 0.0,
+        flush_s: float = FLUSH_S,
+    ) -> None:
         self.sink = sink
+        self.flush_s = flush_s
         self.info = info
         self._every = max(1, round(1.0 / (signal_hz * info.period_s))) if signal_hz > 0 else 1
         self.rec = sink.recording
@@ -79,6 +88,7 @@ class SessionLogger:
         self._series = [c for c in info.columns if c not in TIMELINE_COLUMNS]
         self._recent: F64 = np.empty((0, len(info.columns)))
         self._pending_rows: list[F64] = []
+        self._carry: F64 = np.empty((0, len(info.columns)))
         self._pending_poses: list[F64] = []
         self._flushed_s = time.monotonic()
         self._lateness_base_s = math.inf
@@ -169,26 +179,34 @@ class SessionLogger:
             self._pending_poses.append(block)
 
     def flush(self, *, force: bool = False) -> None:
-        """Log what is queued, at most every :data:`FLUSH_S` of wall time unless ``force``.
+        """Log what is queued, at most every ``flush_s`` of wall time unless ``force``.
 
         The side sends every ~67 ms; drawing it in fewer, larger chunks (one per series per
         quarter second) costs the viewer less, live and when a file is opened.
         """
         now = time.monotonic()
-        if not force and now - self._flushed_s < FLUSH_S:
+        if not force and now - self._flushed_s < self.flush_s:
             return
         self._flushed_s = now
-        block = np.concatenate(self._pending_rows) if self._pending_rows else None
-        self._pending_rows.clear()
-        if block is not None:
+        if self._pending_rows:
+            block = np.concatenate(self._pending_rows)
+            self._pending_rows.clear()
             self._remember(block)
+            self._carry = np.concatenate([self._carry, block])
+        to_log = self._carry
+        if not force and self._every > 1 and to_log.shape[0]:
+            # Log whole windows of k ticks only; the last, maybe unfinished one waits.
+            window = np.floor_divide(self._col(to_log, "tick"), self._every)
+            cut = int(np.searchsorted(window, window[-1]))
+            to_log, self._carry = to_log[:cut], to_log[cut:]
+        else:
+            self._carry = to_log[:0]
         # Poses first: a viewer catching up on a backlog then shows the robot where it was.
         if self._pending_poses:
             poses = np.concatenate(self._pending_poses)
             self._pending_poses.clear()
             self.poses(poses)
-        if block is not None:
-            self.rows(block)
+        self.rows(to_log)
 
     def rows(self, block: F64) -> None:
         """Log a block of signal-table rows, shape (n, n_columns), now."""

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from telerehab.errors import ConfigError
 from telerehab.viz.spec import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
-from telerehab.viz.web_viewer import rerun_executable
+from telerehab.viz.web_viewer import rerun_executable, viewer_page_url
 
 
 def has_display() -> bool:
@@ -68,12 +68,18 @@ def view_recordings(paths: Sequence[Path], *, web: bool = False, bind: str = "12
         print(headless_advice(paths), file=sys.stderr)
         return 1
     if web:
-        print(
-            f"telerehab view: serving {len(paths)} file(s); open http://{bind}:{DEFAULT_WEB_PORT} "
-            "in a browser (Ctrl-C to stop)",
-            flush=True,
-        )
+        grpc_url = f"rerun+http://{bind}:{DEFAULT_GRPC_PORT}/proxy"
+        page = viewer_page_url(bind, DEFAULT_WEB_PORT, grpc_url)
+        print(f"telerehab view: serving {len(paths)} file(s); open {page} (Ctrl-C to stop)",
+              flush=True)
+    proc = subprocess.Popen(view_command(paths, web=web, bind=bind))
     try:
-        return subprocess.call(view_command(paths, web=web, bind=bind))
+        return proc.wait()
     except KeyboardInterrupt:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
         return 130

@@ -36,10 +36,11 @@ def test_rows_at_the_signal_rate_and_the_worst_lateness_kept(
                       device_workspace_m=(-0.1, 0.3))
     with RerunSink(parse_sink_spec(f"save={tmp_path}/m.rrd"), app_id="telerehab",
                    recording_id="sl", role="master") as sink:
-        logger = SessionLogger(sink, info, signal_hz=signal_hz)
+        logger = SessionLogger(sink, info, signal_hz=signal_hz, flush_s=0.0)
         rows = _rows(1000, late_tick=437, late_s=3e-3)
-        logger.add_rows(rows[:600])
-        logger.add_rows(rows[600:])
+        for part in np.split(rows, [433, 438, 605]):  # blocks that split windows of 10 ticks
+            logger.add_rows(part)
+            logger.flush()
         logger.flush(force=True)
     e = read_rrd(tmp_path / "m.rrd").entities
     force = e["master/signals/rendered_force_n"]
