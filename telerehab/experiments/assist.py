@@ -18,6 +18,7 @@ from telerehab.data import Dataset, EpisodeMeta
 from telerehab.errors import ConfigError
 from telerehab.experiments import figures
 from telerehab.experiments.demonstrations import RMKT_COLUMNS, run_rmkt_trial, session_config
+from telerehab.experiments.report_json import write_report
 from telerehab.humans.assist import AssistingTherapist, AssistParams, Phase, PullAndRelease
 from telerehab.humans.operator import Operator, OperatorView
 from telerehab.learning.stiffness import (
@@ -355,9 +356,7 @@ def run_assist_experiment(
                     time_s=sig["time_s"],
                     tick=sig["tick"],
                 )
-    (out / "report.json").write_text(json.dumps(_clean(report), indent=2, sort_keys=True) + "\n")
-    (out / "report.md").write_text(report_markdown(report))
-    return report
+    return write_report(out, report, report_markdown(report))
 
 
 def session_config_json(slave_cfg: SlaveConfig, cfg: AssistConfig) -> dict[str, Any]:
@@ -367,16 +366,6 @@ def session_config_json(slave_cfg: SlaveConfig, cfg: AssistConfig) -> dict[str, 
     base = session_config(MasterConfig(seed=cfg.seed), slave_cfg)
     base["assist"] = json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
     return base
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _figures(

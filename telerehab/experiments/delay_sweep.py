@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from telerehab.experiments import figures
 from telerehab.experiments.demonstrations import SessionPlan, record_session, tmkt_config
 from telerehab.experiments.imitation import run_imitation
 from telerehab.experiments.modality import demonstrations_of
+from telerehab.experiments.report_json import json_ready, write_report
 from telerehab.humans.contact import KeepPushing
 from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
@@ -269,11 +269,9 @@ def run_delay_sweep(
             mode: _smallest_unstable(rows, mode) for mode in cfg.passivity
         },
     }
-    report = dict(_clean(report))
+    report = json_ready(report)
     _figures(out / "figures", rows, cfg, examples)
-    (out / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-    (out / "report.md").write_text(report_markdown(report))
-    return report
+    return write_report(out, report, report_markdown(report))
 
 
 def _smallest_unstable(rows: list[dict[str, Any]], mode: str) -> float | None:
@@ -322,20 +320,6 @@ def _learn_and_imitate(
         "imitation_final_position_m": result.final_position_m,
         "imitation_goal_m": result.goal_m,
     }
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, np.floating):
-        return _clean(float(value))
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
 
 
 _PLOTTED: Final = (

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -25,6 +24,7 @@ from telerehab.experiments.demonstrations import (
     record_session,
 )
 from telerehab.experiments.imitation import ImitationResult, run_imitation
+from telerehab.experiments.report_json import write_report
 from telerehab.learning.skill import (
     Demonstration,
     LearnConfig,
@@ -209,9 +209,7 @@ def run_modality_experiment(
                 _log_cell(sink, cell)
     report = build_report(cfg, cells)
     _write_figures(out / "figures", cfg, master_cfg, cells)
-    (out / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-    (out / "report.md").write_text(report_markdown(report))
-    return report
+    return write_report(out, report, report_markdown(report))
 
 
 def _log_demonstrations(sink: Sink, dataset: Dataset, infos: list[EpisodeInfo]) -> None:
