@@ -13,7 +13,9 @@ a waiting thread only after ``sys.getswitchinterval()`` (5 ms). A 1 kHz loop sha
 process with that work started late: measured here on a 2-core host, on-time ticks fell from
 99.9 % to 98.9 % with the logging on a thread of the control process. The relay holds the GIL
 for a few µs per wake (slicing a table, copying eight floats); its pipe writes release it. The
-worker runs at a lower CPU priority (nice +10), so it yields the cores to the control loops.
+worker runs under SCHED_IDLE (nice +10 where that is refused), so it yields the cores to the
+control loops; the relay thread is started after the loop's real-time tuning and shares its
+priority, so that it is not preempted while it holds the GIL.
 """
 
 from __future__ import annotations

@@ -35,17 +35,25 @@ _LEVELS: Final[dict[str, TextLevel]] = {"DEBUG": "DEBUG", "INFO": "INFO", "WARN"
                                         "ERROR": "ERROR"}
 
 
-def _zigzag(start_m: F64, end_m: F64, coils: int) -> F64:
-    """Points of a flat zigzag spring from ``start_m`` to ``end_m`` (3,), shape (2·coils + 2, 3)."""
-    axis = end_m - start_m
-    length = float(np.linalg.norm(axis))
-    side = np.cross(axis / length, [0.0, 1.0, 0.0]) if length > 1e-9 else np.zeros(3)
-    side_norm = float(np.linalg.norm(side))
-    side = side / side_norm * 0.015 if side_norm > 1e-9 else np.array([0.0, 0.0, 0.015])
+def _zigzags(starts_m: F64, end_m: F64, side_m: F64, coils: int) -> F64:
+    """Flat zigzag springs from each start to one end, swinging along ``side_m``.
+
+    Args:
+        starts_m: the moving ends, shape (n, 3) [m].
+        end_m: the fixed end, shape (3,) [m].
+        side_m: the zigzag's half-width and direction, shape (3,) [m].
+        coils: number of coils.
+
+    Returns:
+        Points, shape (n, 2·coils + 2, 3): p = start + t (end − start) ± side.
+    """
     t = np.linspace(0.0, 1.0, 2 * coils + 2)
-    offsets = np.zeros(t.size)
-    offsets[1:-1] = np.where(np.arange(1, t.size - 1) % 2 == 1, 1.0, -1.0)
-    pts: F64 = start_m + t[:, None] * axis + offsets[:, None] * side
+    swing = np.zeros(t.size)
+    swing[1:-1] = np.where(np.arange(1, t.size - 1) % 2 == 1, 1.0, -1.0)
+    span = end_m - starts_m
+    pts: F64 = (
+        starts_m[:, None, :] + t[None, :, None] * span[:, None, :] + swing[None, :, None] * side_m
+    )
     return pts
 
 
@@ -123,6 +131,10 @@ class SessionLogger:
             scene.poses(closed[None, :])
             self._axis = scene.data.xaxis[joint.id].copy()
             self._front_closed_m = scene.data.xpos[self._drawer_body].copy()
+        side = np.cross(self._axis, [0.0, 1.0, 0.0])
+        if np.linalg.norm(side) < 1e-9:
+            side = np.array([0.0, 0.0, 1.0])
+        self._spring_side_m = 0.015 * side / np.linalg.norm(side)
         self.rec.log(
             entities.WRIST_FORCE,
             rr.Arrows3D.from_fields(colors=[(230, 60, 40)], radii=0.006),
@@ -312,15 +324,12 @@ class SessionLogger:
                 + self.info.patient.rest_position_m * self._axis
                 + _SPRING_OFFSET_M
             )
-            strips = [
-                _zigzag(self._front_closed_m + d * self._axis + _SPRING_OFFSET_M, anchor,
-                        _SPRING_COILS)
-                for d in drawer
-            ]
+            fronts = self._front_closed_m + drawer[:, None] * self._axis + _SPRING_OFFSET_M
+            strips = _zigzags(fronts, anchor, self._spring_side_m, _SPRING_COILS)
             rec.send_columns(
                 entities.PATIENT_SPRING,
                 indexes=indexes,
-                columns=rr.LineStrips3D.columns(strips=strips),
+                columns=rr.LineStrips3D.columns(strips=list(strips)),
             )
 
     def link(self, values: F64) -> None:

@@ -25,6 +25,10 @@ from telerehab.viz.sink import APP_ID
 from telerehab.viz.spec import parse_sink_spec
 
 _NICE: Final = 10
+_FILE_FLUSH_S: Final = 1.0
+"""A file is written in chunks of a second per series: fewer calls, less CPU, smaller files."""
+_LIVE_FLUSH_S: Final = 0.25
+"""A viewer is sent a quarter second at a time (its lag behind the session)."""
 _LOG = logging.getLogger("telerehab.viz.worker")
 
 
@@ -76,8 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for kind, source, payload in read_frames(sys.stdin.buffer):
             if kind == b"H":
-                loggers[source] = SessionLogger(sink, SourceInfo.from_json(payload),
-                                                signal_hz=args.signal_hz)
+                loggers[source] = SessionLogger(
+                    sink,
+                    SourceInfo.from_json(payload),
+                    signal_hz=args.signal_hz,
+                    flush_s=_FILE_FLUSH_S if sink.spec.mode == "save" else _LIVE_FLUSH_S,
+                )
                 continue
             logger = loggers.get(source)
             if logger is None:
