@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +48,54 @@ class StationState:
     off_axis_m: float
     rotation_error_rad: float
     limits_active: bool
+
+
+# StationState(...) without the frozen dataclass's __init__: that one assigns each field through
+# object.__setattr__ (its own __setattr__ refuses); the slots' descriptors set them for half the
+# cost. The object is the same: a frozen, hashable StationState equal to StationState(...).
+_new_object = object.__new__
+(
+    _set_time,
+    _set_s,
+    _set_sd,
+    _set_s_ref,
+    _set_sd_ref,
+    _set_force,
+    _set_drawer,
+    _set_error,
+    _set_off_axis,
+    _set_rotation,
+    _set_limits,
+) = (getattr(StationState, field.name).__set__ for field in dataclasses.fields(StationState))
+
+
+def _station_state(
+    time_s: float,
+    s_m: float,
+    sd_m_s: float,
+    s_ref_m: float,
+    sd_ref_m_s: float,
+    force_n: float,
+    drawer_m: float,
+    error_m: float,
+    off_axis_m: float,
+    rotation_error_rad: float,
+    limits_active: bool,
+) -> StationState:
+    """``StationState(...)``, built field by field through the slot descriptors."""
+    state: StationState = _new_object(StationState)
+    _set_time(state, time_s)
+    _set_s(state, s_m)
+    _set_sd(state, sd_m_s)
+    _set_s_ref(state, s_ref_m)
+    _set_sd_ref(state, sd_ref_m_s)
+    _set_force(state, force_n)
+    _set_drawer(state, drawer_m)
+    _set_error(state, error_m)
+    _set_off_axis(state, off_axis_m)
+    _set_rotation(state, rotation_error_rad)
+    _set_limits(state, limits_active)
+    return state
 
 
 class SlaveStation:
@@ -101,12 +150,14 @@ class SlaveStation:
         self._feed_force = self.mode in ("rmkt_impedance", "tmkt")
         self._tau = np.zeros(7)
         self._guard = np.zeros(7)
+        self._guard_dirty = False  # whether _guard holds something from the last tick
         self._zero3 = np.zeros(3)
         # Per-tick constants and views, looked up once: the joint state (views of the
         # simulation's buffers), the wrench buffer [force; torque] (2, 3), the axis as floats.
         self._q_view = self.sim.q_rad
         self._qd_view = self.sim.qd_rad_s
         self._wrench = np.zeros((2, 3))
+        self._force_world, self._torque_world = self._wrench[0], self._wrench[1]  # row views
         self._axis_xyz = tuple(self.task.axis_world.tolist())
         self._ee_mass_kg = self.sim.ee_mass_kg
         cut_hz = cfg.controller.tmkt_command_filter_hz
@@ -165,7 +216,8 @@ class SlaveStation:
         t = sim.time_s
         q = self._q_view
         qd = self._qd_view
-        force_world, torque_world = sim.wrist_wrench_world(self._wrench)
+        sim.wrist_wrench_world(self._wrench)  # into the buffer whose rows these views are
+        force_world, torque_world = self._force_world, self._torque_world
         # The sensor also feels the end-effector's own inertia; add back m_ee times the axis
         # acceleration commanded last tick (noise-free, unlike a differentiated measurement).
         # The reading is that of the previous physics step, driven by last tick's command.
@@ -193,13 +245,17 @@ class SlaveStation:
             self._adm_x_m, self._adm_v_m_s = s_ref, sd_ref
         self.s_ref_m, self.sd_ref_m_s = s_ref, sd_ref
         guard = self._guard
-        guard.fill(0.0)
+        if self._guard_dirty:
+            guard.fill(0.0)
         safety = self.safety
-        safety.joint_guard_accel(q, qd, guard, t)
+        # Without a crossed joint limit the guard is all zeros: the controller is given None
+        # instead, which skips adding them (x + 0.0 == x).
+        self._guard_dirty = safety.joint_guard_accel(q, qd, guard, t)
         f_fed = f_axis + assist_force_n if self._feed_force else 0.0
         controller = self.controller
         out = controller.compute(
-            q, qd, s_ref, sd_ref, sdd_ref, f_fed, guard, force_world, torque_world
+            q, qd, s_ref, sd_ref, sdd_ref, f_fed, guard if self._guard_dirty else None,
+            force_world, torque_world,
         )
         tau = self._tau
         tau[:] = out.tau_nm
@@ -211,7 +267,7 @@ class SlaveStation:
         s_m = self._s_m = out.s_m
         # Positional, in field order (time, s, ṡ, s_ref, ṡ_ref, F, drawer, error, off-axis,
         # rotation, limits): keywords cost a fifth of the construction.
-        return StationState(
+        return _station_state(
             t, s_m, out.sd_m_s, s_ref, sd_ref, f_axis, sim.drawer_position_m, out.error_m,
             out.off_axis_error_m, out.rotation_error_rad, safety.monitor.any_active(),
         )

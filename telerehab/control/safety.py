@@ -181,12 +181,18 @@ class SafetyLayer:
         """
         cfg = self.cfg
         mon = self.monitor
+        # A limit that does not act and has no open episode only needs its flag cleared: that is
+        # all LimitMonitor.update does then, without the call (the control tick makes seven).
+        acting, in_episode = mon._acting_now, mon._in_episode
         v_max = cfg.max_speed_m_s
         speed_hit = abs(sd_d_m_s) > v_max
         if speed_hit:
             sd_d_m_s = min(max(sd_d_m_s, -v_max), v_max)  # clip to [−v_max, v_max]
             sdd_d_m_s2 = 0.0
-        mon.update(_SPEED, speed_hit, time_s)
+        if speed_hit or in_episode[_SPEED]:
+            mon.update(_SPEED, speed_hit, time_s)
+        else:
+            acting[_SPEED] = False
         # Acceleration: the reference speed may change by at most a_max·dt per tick.
         dv_max = cfg.max_accel_m_s2 * self.dt_s
         dv = sd_d_m_s - self._sd_prev
@@ -194,7 +200,10 @@ class SafetyLayer:
         if accel_hit:
             sd_d_m_s = self._sd_prev + (dv_max if dv > 0.0 else -dv_max)
             sdd_d_m_s2 = (sd_d_m_s - self._sd_prev) / self.dt_s
-        mon.update(_ACCELERATION, accel_hit, time_s)
+        if accel_hit or in_episode[_ACCELERATION]:
+            mon.update(_ACCELERATION, accel_hit, time_s)
+        else:
+            acting[_ACCELERATION] = False
 
         if integrate:
             s_d_m += sd_d_m_s * self.dt_s
@@ -216,7 +225,10 @@ class SafetyLayer:
             s_d_m = min(max(s_d_m, s_min), s_max)
             sd_d_m_s = 0.0
             sdd_d_m_s2 = 0.0
-        mon.update(_WORKSPACE, ws_hit, time_s)
+        if ws_hit or in_episode[_WORKSPACE]:
+            mon.update(_WORKSPACE, ws_hit, time_s)
+        else:
+            acting[_WORKSPACE] = False
 
         offset = s_d_m - s_m
         # Force limit: the reference may not run ahead of the grip by more than the spring
@@ -232,7 +244,10 @@ class SafetyLayer:
             if pushing or offset * sd_d_m_s > 0.0:
                 sd_d_m_s = 0.0
                 sdd_d_m_s2 = 0.0
-        mon.update(_FORCE, force_hit, time_s)
+        if force_hit or in_episode[_FORCE]:
+            mon.update(_FORCE, force_hit, time_s)
+        else:
+            acting[_FORCE] = False
         self._sd_prev = sd_d_m_s
         return s_d_m, sd_d_m_s, sdd_d_m_s2
 
@@ -240,7 +255,7 @@ class SafetyLayer:
         """Forget the reference history (the last applied speed becomes ``sd_m_s``)."""
         self._sd_prev = sd_m_s
 
-    def joint_guard_accel(self, q: F64, qd: F64, out: F64, time_s: float) -> None:
+    def joint_guard_accel(self, q: F64, qd: F64, out: F64, time_s: float) -> bool:
         """Add joint-space accelerations that push back near joint limits and brake overspeed.
 
         Args:
@@ -248,9 +263,14 @@ class SafetyLayer:
             qd: joint velocities (7,) [rad/s].
             out: joint acceleration command (7,) [rad/s²], modified in place.
             time_s: for the log.
+
+        Returns:
+            Whether anything was added to ``out`` (a position or a velocity limit was crossed).
         """
         # The checks in plain floats (exactly the array comparisons, and cheaper on 7 values);
         # the walls and the brake below are evaluated only when a limit is crossed.
+        mon = self.monitor
+        acting, in_episode = mon._acting_now, mon._in_episode  # as in limit_reference
         q_list = q.tolist()
         pos_hit = any(map(_lt, q_list, self._q_lo_list)) or any(map(_gt, q_list, self._q_hi_list))
         if pos_hit:
@@ -260,19 +280,30 @@ class SafetyLayer:
             above = q > q_hi
             out += np.where(below, 400.0 * (q_lo - q) - 40.0 * np.minimum(qd, 0.0), 0.0)
             out += np.where(above, 400.0 * (q_hi - q) - 40.0 * np.maximum(qd, 0.0), 0.0)
-        self.monitor.update(_JOINT_POSITION, pos_hit, time_s)
+        if pos_hit or in_episode[_JOINT_POSITION]:
+            mon.update(_JOINT_POSITION, pos_hit, time_s)
+        else:
+            acting[_JOINT_POSITION] = False
         vel_hit = any(map(_gt, map(abs, qd.tolist()), self._qd_max_list))  # any |q̇_i| > q̇_max,i
         if vel_hit:
             excess = np.maximum(np.abs(qd) - self.qd_max, 0.0)
             out -= 100.0 * np.sign(qd) * excess
-        self.monitor.update(_JOINT_VELOCITY, vel_hit, time_s)
+        if vel_hit or in_episode[_JOINT_VELOCITY]:
+            mon.update(_JOINT_VELOCITY, vel_hit, time_s)
+        else:
+            acting[_JOINT_VELOCITY] = False
+        return pos_hit or vel_hit
 
     def saturate_torque(self, tau: F64, time_s: float) -> bool:
         """Clip joint torques to the limits in place; returns whether any was clipped."""
         hit = any(map(_gt, map(abs, tau.tolist()), self._torque_limit_list))  # any |τ_i| > τ_max,i
         if hit:
             np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm, out=tau)
-        self.monitor.update(_TORQUE, hit, time_s)
+        mon = self.monitor
+        if hit or mon._in_episode[_TORQUE]:  # as in limit_reference
+            mon.update(_TORQUE, hit, time_s)
+        else:
+            mon._acting_now[_TORQUE] = False
         return hit
 
 

@@ -117,23 +117,32 @@ class TDEImpedanceController:
         #   q̈₀ = [k_p,n, −k_v,n] · rows[0:2]                        (posture pull)
         #   rows[1:9] Jᵀ = [(J q̇)ᵀ; J Jᵀ; (J q̈₀)ᵀ], (8, 6)
         #   u = [y; 1] · rows[2:9] = Jᵀ y + q̈₀, (7,)
-        # The q̇ row holds the previous tick's q̇ until it is refreshed (for q̈ by difference).
         self._rows = np.zeros((9, 7))
         self._home_err, self._qd_prev = self._rows[0], self._rows[1]
         self._jac_rows, self._qdd0 = self._rows[2:8], self._rows[8]
+        # The row blocks the products use, as views made once (slicing costs a call).
+        self._rows_null, self._rows_jac_in, self._rows_u = (
+            self._rows[:2], self._rows[1:], self._rows[2:]
+        )
         self._null_gains = np.array([self._kp_null, -self._kv_null])
         self._products = np.zeros((8, 6))
         self._jjt = self._products[1:7]
+        self._twist, self._jqdd0 = self._products[0], self._products[7]
         self._y1 = np.zeros(7)  # [y; 1]
         self._y1[6] = 1.0
         self._y = self._y1[:6]
         self._acc = np.zeros(6)
         self._u = np.zeros(7)
+        self._rot_err = np.zeros((3, 3))
         self._filt_in = np.zeros((2, 7))  # [q̈(t−L) by backward difference; τ(t−L)]
         self._qdd_meas, self._tau_prev = self._filt_in[0], self._filt_in[1]
         self._filt = np.zeros((2, 7))  # low-passed [q̈(t−L); τ(t−L)]
         self._qdd_f, self._tau_f = self._filt[0], self._filt[1]
         self._filt_step = np.zeros((2, 7))
+        # dt and α as 0-d arrays: an array operand is cheaper for numpy than a Python float
+        # (no scalar conversion per call) and divides and multiplies by the same float64.
+        self._dt_arr = np.array(float(dt_s))
+        self._alpha_arr = np.array(float(self._alpha))
         self.out = ControlOutput(tau_nm=np.zeros(7))
         self.tde_enabled = cfg.tde.enabled
         self.reset(self.q_home, np.zeros(7))
@@ -185,23 +194,24 @@ class TDEImpedanceController:
         """
         pos, rot, jac, drift = self.dyn.grip_state(q, qd)
         # q̈(t−L) by backward difference, (q̇ − q̇_prev)/dt; then q̇ becomes q̇_prev.
-        np.subtract(qd, self._qd_prev, out=self._qdd_meas)
-        self._qdd_meas /= self.dt_s
+        # (Ufuncs with a positional out: the keyword costs a parse per call.)
+        qdd_meas = np.subtract(qd, self._qd_prev, self._qdd_meas)
+        qdd_meas /= self._dt_arr
         self._qd_prev[:] = qd
         # Null-space posture pull plus the safety layer's joint guard:
         # q̈₀ = k_p,n (q_home − q) − k_v,n q̇ + q̈_guard
-        rows = self._rows
-        np.subtract(self.q_home, q, out=self._home_err)
-        qdd0 = np.matmul(self._null_gains, rows[:2], out=self._qdd0)
+        np.subtract(self.q_home, q, self._home_err)
+        qdd0 = np.matmul(self._null_gains, self._rows_null, self._qdd0)
         if guard_accel is not None:
             qdd0 += guard_accel
         # [v; ω] = J q̇, J Jᵀ and J q̈₀ in one product, rows[1:9] Jᵀ (layout in __init__).
         self._jac_rows[:] = jac
-        products = np.matmul(rows[1:], jac.T, out=self._products)
-        vx, vy, vz, wx, wy, wz = products[0].tolist()
-        j0, j1, j2, j3, j4, j5 = products[7].tolist()
+        np.matmul(self._rows_jac_in, jac.T, self._products)
+        vx, vy, vz, wx, wy, wz = self._twist.tolist()
+        j0, j1, j2, j3, j4, j5 = self._jqdd0.tolist()
         d0, d1, d2, d3, d4, d5 = drift.tolist()  # J̇q̇
-        rx, ry, rz = pin.log3(rot @ self._rot_ref_t).tolist()  # log(R R_refᵀ)
+        # log(R R_refᵀ)
+        rx, ry, rz = pin.log3(np.matmul(rot, self._rot_ref_t, self._rot_err)).tolist()
         # The task-line algebra on 3-vectors, in floats (a: axis, o: origin, p: grip).
         ax, ay, az = self._axis_xyz
         ox, oy, oz = self._origin_xyz
@@ -229,16 +239,16 @@ class TDEImpedanceController:
         jjt += self._eye6
         mujoco.mju_cholFactor(jjt, 0.0)
         mujoco.mju_cholSolve(self._y, jjt, acc)
-        u = np.matmul(self._y1, rows[2:], out=self._u)  # u = Jᵀ y + q̈₀
+        u = np.matmul(self._y1, self._rows_u, self._u)  # u = Jᵀ y + q̈₀
         # Low-pass q̈(t−L) and τ(t−L) together: [q̈_f; τ_f] += α ([q̈(t−L); τ(t−L)] − [q̈_f; τ_f])
-        step = np.subtract(self._filt_in, self._filt, out=self._filt_step)
-        step *= self._alpha
+        step = np.subtract(self._filt_in, self._filt, self._filt_step)
+        step *= self._alpha_arr
         self._filt += step
         out = self.out
         tau = out.tau_nm
         if self.tde_enabled:
             # τ = M̄u + Ĥ,  Ĥ = τ(t−L) − M̄ q̈(t−L), i.e. τ = M̄ (u − q̈_f) + τ_f
-            np.subtract(u, self._qdd_f, out=tau)
+            np.subtract(u, self._qdd_f, tau)
             tau *= self.mbar
             tau += self._tau_f
         else:

@@ -11,18 +11,29 @@ Every figure is measured in this run, with its baseline beside it:
   and a bare ``mj_step`` loop of the same scene;
 - round trip: the project's link (encode, publish, decode and check on both sides) against a bare
   Zenoh ping-pong of the same payload size between two processes.
+
+CPU placement: the two-process lockstep run gives the slave's control thread a core of its own
+and puts everything else (the master process and every Zenoh thread of both) on another one, as
+one deploys a control loop on a small machine (``lockstep_zenoh_cpus`` says what was applied;
+nothing is pinned with fewer than two usable cores or without ``os.sched_setaffinity``). Lockstep
+is the slave's compute plus the link's latency per tick, and unpinned the Zenoh threads preempt
+the slave's loop on its core (measured here: 4.2-5.1x unpinned, 6.2-6.7x pinned, the same run).
+Lockstep results do not depend on it. The real-time runs, the one-process run and the round
+trips are not pinned.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import mujoco
 
@@ -41,13 +52,74 @@ def _free_port() -> int:
         return port
 
 
+_PIN_PERIOD_S: Final = 0.05
+"""How often the CPU placement is reapplied to the sides' threads (new ones included) [s]."""
+
+
+def _placement_cpus() -> tuple[int, int] | None:
+    """(the slave loop's core, everyone else's core), or None where pinning is not possible."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return None
+    return cpus[-1], cpus[0]
+
+
+class _SlaveLoopIsolation:
+    """Keeps the slave's control thread alone on one core and every other thread on another.
+
+    A thread re-applies the placement every ``_PIN_PERIOD_S`` to every thread of both sides,
+    so Zenoh's threads, created when a side opens its session (and inheriting the affinity of
+    the thread that creates them), end up on the shared core too. The control loop runs in the
+    process's main thread, whose thread id is the process id.
+
+    Args:
+        sides: (process id, role) of the two processes.
+        loop_cpu: the slave control thread's core.
+        other_cpu: the core of every other thread.
+    """
+
+    def __init__(self, sides: list[tuple[int, str]], loop_cpu: int, other_cpu: int) -> None:
+        self._sides = sides
+        self._loop_cpu, self._other_cpu = loop_cpu, other_cpu
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bench-pin", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop re-applying the placement."""
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        while not self._stop.wait(_PIN_PERIOD_S):
+            for pid, role in self._sides:
+                try:
+                    tids = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+                except OSError:  # the process has exited
+                    continue
+                for tid in tids:
+                    cpu = self._loop_cpu if role == "slave" and tid == pid else self._other_cpu
+                    try:
+                        os.sched_setaffinity(tid, {cpu})
+                    except OSError:  # the thread has just exited
+                        pass
+
+
 def _two_processes(
-    clock: str, duration_s: float, folder: Path, extra: tuple[str, ...] = (), name: str = ""
+    clock: str,
+    duration_s: float,
+    folder: Path,
+    extra: tuple[str, ...] = (),
+    name: str = "",
+    isolate_slave_loop: tuple[int, int] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Run master and slave as two processes; return their statistics files.
 
     ``extra`` is added to both command lines (e.g. ``--rerun save=...``); ``name`` names the
-    run's output folder (default: the clock).
+    run's output folder (default: the clock); ``isolate_slave_loop`` = (loop core, other core)
+    pins the slave's control thread alone on the first (see the module docstring).
     """
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -79,12 +151,21 @@ def _two_processes(
             text=True,
         ),
     ]
+    isolation = (
+        None
+        if isolate_slave_loop is None
+        else _SlaveLoopIsolation(
+            [(procs[0].pid, "slave"), (procs[1].pid, "master")], *isolate_slave_loop
+        )
+    )
     try:
         for proc in reversed(procs):
             text, _ = proc.communicate(timeout=duration_s * 20 + 120)
             if proc.returncode != 0:
                 raise TelerehabError(f"bench link: a side failed ({proc.returncode}):\n{text}")
     finally:
+        if isolation is not None:
+            isolation.close()
         for proc in procs:
             if proc.poll() is None:
                 proc.kill()
@@ -135,7 +216,15 @@ def run_link_bench(
     result["baseline_bare_mj_step_rtf"] = step_rtf
     with tempfile.TemporaryDirectory(prefix="telerehab-bench-") as tmp:
         folder = Path(tmp)
-        lockstep = _two_processes("lockstep", lockstep_duration_s, folder)
+        cpus = _placement_cpus()
+        lockstep = _two_processes(
+            "lockstep", lockstep_duration_s, folder, isolate_slave_loop=cpus
+        )
+        result["lockstep_zenoh_cpus"] = (
+            None
+            if cpus is None
+            else f"slave control thread on cpu {cpus[0]}; master and Zenoh threads on cpu {cpus[1]}"
+        )
         result["lockstep_zenoh_rtf"] = min(
             lockstep[role]["timing"]["realtime_factor"] for role in ("master", "slave")
         )

@@ -848,20 +848,22 @@ def _echo_link(port: int, session_id: str, counts: _EchoCounts) -> None:
                 command = receiver.receive(recv(), wall_time_ns=wall_clock())
                 if command is None:
                     continue  # counted by the receiver; the master will time out
+                # Positional, in field order, as the slave builds it (keywords would cost
+                # as much as the tuple itself).
                 feedback = FeedbackMsg(
-                    schema_version=SCHEMA_VERSION,
-                    session_id=session_id,
-                    seq=seq,
-                    sender_tick=command.sender_tick,
-                    sender_time_s=command.sender_time_s,
-                    sender_wall_time_ns=wall_clock(),
-                    force_n=0.0,
-                    position_m=command.position_m,
-                    velocity_m_s=command.velocity_m_s,
-                    drawer_position_m=0.0,
-                    energy_in_j=command.energy_in_j,
-                    energy_out_j=command.energy_out_j,
-                    flags=0,
+                    SCHEMA_VERSION,
+                    session_id,
+                    seq,
+                    command.sender_tick,
+                    command.sender_time_s,
+                    wall_clock(),  # sender_wall_time_ns
+                    0.0,  # force_n
+                    command.position_m,
+                    command.velocity_m_s,
+                    0.0,  # drawer_position_m
+                    command.energy_in_j,
+                    command.energy_out_j,
+                    0,  # flags
                 )
                 seq += 1
                 now_s = monotonic()

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from telerehab.config.master import DeviceConfig, device_stability_problem
 from telerehab.errors import ConfigError
 
 
-@dataclass(frozen=True, slots=True)
-class DeviceState:
+class DeviceState(NamedTuple):
     """The handle after one step, with what was actually applied to it.
+
+    An immutable named tuple (one is built per step; a tuple is cheaper than a dataclass).
 
     Attributes:
         position_m: handle position along the task axis in [m] (device coordinates).
@@ -118,7 +119,12 @@ class HapticDevice:
         x, v = self._x_m, self._v_m_s
         limit = cfg.max_force_n
         saturated = abs(rendered_force_n) > limit
-        motor = max(-limit, min(limit, rendered_force_n))
+        # clip to ±limit (as max(−limit, min(limit, F)) for finite F, without the two calls)
+        motor = (
+            limit
+            if rendered_force_n > limit
+            else (-limit if rendered_force_n < -limit else rendered_force_n)
+        )
         if saturated:
             self.saturated_ticks += 1
         if abs(v) > cfg.max_speed_m_s:
@@ -140,14 +146,9 @@ class HapticDevice:
             v_new = v_free + dv
         else:
             v_new = 0.0
-        self._x_m = x + dt * v_new
+        x_new = self._x_m = x + dt * v_new
         self._v_m_s = v_new
         self.ticks += 1
-        return DeviceState(
-            position_m=self._x_m,
-            velocity_m_s=v_new,
-            acceleration_m_s2=(v_new - v) / dt,
-            rendered_force_n=motor,
-            wall_force_n=wall,
-            saturated=saturated,
-        )
+        # Positional, in field order (position, velocity, acceleration, rendered, wall,
+        # saturated): keywords cost a third of the construction.
+        return DeviceState(x_new, v_new, (v_new - v) / dt, motor, wall, saturated)

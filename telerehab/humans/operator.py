@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 
-@dataclass(frozen=True, slots=True)
-class OperatorView:
+class OperatorView(NamedTuple):
     """What the person holding the handle perceives at one tick.
+
+    An immutable named tuple: one is built per tick, and a tuple costs a third of a frozen
+    dataclass to build.
 
     Everything is in task (drawer) coordinates along the task axis, positive opening, 0 = the
     closed drawer: in RMKT the handle is the slave's end-effector and these are its own values;

@@ -104,22 +104,21 @@ class ReferenceTrajectory:
         """Time of the last knot, after which the trajectory rests at ``final_m``, in [s]."""
         return self._t_list[-1]
 
-    def _segment(self, t_s: float) -> tuple[int, float, float]:
-        """Segment index, τ in [0, 1] and h for a time strictly inside the knot span."""
-        i = bisect.bisect_right(self._t_list, t_s) - 1
-        t0 = self._t_list[i]
-        h = self._t_list[i + 1] - t0
-        return i, (t_s - t0) / h, h
-
     def position_m(self, t_s: float) -> float:
         """Reference position at one time [s], in [m] (scalar path, for the control loop)."""
-        if not t_s > self._t_list[0]:
+        t_list = self._t_list
+        if not t_s > t_list[0]:
             return self._p_list[0]
-        if t_s >= self._t_list[-1]:
+        if t_s >= t_list[-1]:
             return self._p_list[-1]
-        i, tau, h = self._segment(t_s)
-        p0, p1 = self._p_list[i], self._p_list[i + 1]
-        v0, v1 = self._v_list[i], self._v_list[i + 1]
+        # The segment: index i, h = t_{i+1} − t_i, τ = (t − t_i)/h in [0, 1].
+        i = bisect.bisect_right(t_list, t_s) - 1
+        t0 = t_list[i]
+        h = t_list[i + 1] - t0
+        tau = (t_s - t0) / h
+        p_list, v_list = self._p_list, self._v_list
+        p0, p1 = p_list[i], p_list[i + 1]
+        v0, v1 = v_list[i], v_list[i + 1]
         t2 = tau * tau
         t3 = t2 * tau
         t4 = t3 * tau
@@ -133,11 +132,16 @@ class ReferenceTrajectory:
 
     def velocity_m_s(self, t_s: float) -> float:
         """Reference velocity at one time [s], in [m/s] (scalar path)."""
-        if not t_s > self._t_list[0] or t_s >= self._t_list[-1]:
+        t_list = self._t_list
+        if not t_s > t_list[0] or t_s >= t_list[-1]:
             return 0.0
-        i, tau, h = self._segment(t_s)
-        p0, p1 = self._p_list[i], self._p_list[i + 1]
-        v0, v1 = self._v_list[i], self._v_list[i + 1]
+        i = bisect.bisect_right(t_list, t_s) - 1  # the segment, as in position_m
+        t0 = t_list[i]
+        h = t_list[i + 1] - t0
+        tau = (t_s - t0) / h
+        p_list, v_list = self._p_list, self._v_list
+        p0, p1 = p_list[i], p_list[i + 1]
+        v0, v1 = v_list[i], v_list[i + 1]
         t2 = tau * tau
         t3 = t2 * tau
         t4 = t3 * tau
@@ -146,6 +150,40 @@ class ReferenceTrajectory:
             + v0 * (1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t4)
             + v1 * (-12.0 * t2 + 28.0 * t3 - 15.0 * t4)
         )
+
+    def position_velocity(self, t_s: float) -> tuple[float, float]:
+        """``(position_m(t_s), velocity_m_s(t_s))`` in one segment search (scalar path).
+
+        The same expressions as the two methods, so the same floats.
+        """
+        t_list = self._t_list
+        if not t_s > t_list[0]:
+            return self._p_list[0], 0.0
+        if t_s >= t_list[-1]:
+            return self._p_list[-1], 0.0
+        i = bisect.bisect_right(t_list, t_s) - 1  # the segment, as in position_m
+        t0 = t_list[i]
+        h = t_list[i + 1] - t0
+        tau = (t_s - t0) / h
+        p_list, v_list = self._p_list, self._v_list
+        p0, p1 = p_list[i], p_list[i + 1]
+        v0, v1 = v_list[i], v_list[i + 1]
+        t2 = tau * tau
+        t3 = t2 * tau
+        t4 = t3 * tau
+        t5 = t4 * tau
+        position_m = (
+            p0
+            + (p1 - p0) * (10.0 * t3 - 15.0 * t4 + 6.0 * t5)
+            + h * v0 * (tau - 6.0 * t3 + 8.0 * t4 - 3.0 * t5)
+            + h * v1 * (-4.0 * t3 + 7.0 * t4 - 3.0 * t5)
+        )
+        velocity_m_s = (
+            (p1 - p0) * 30.0 * t2 * (1.0 - tau) ** 2 / h
+            + v0 * (1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t4)
+            + v1 * (-12.0 * t2 + 28.0 * t3 - 15.0 * t4)
+        )
+        return position_m, velocity_m_s
 
     def sample(self, t_s: F64) -> tuple[F64, F64]:
         """Reference position and velocity at many times (vectorised path).

@@ -173,45 +173,44 @@ class SimulatedTherapist(Operator):
         self.noise_n = 0.0
         self.saturated_ticks = 0
 
-    def _normal(self) -> float:
-        if self._next >= len(self._normals):
-            self._rng.standard_normal(out=self._block)
-            self._normals = self._block.tolist()
-            self._next = 0
-        z = self._normals[self._next]
-        self._next += 1
-        return z
-
-    def _delayed_seen(self, seen_m: float | None) -> float:
-        """Push this tick's seen drawer; return the one seen τ_v ago (NaN: nothing seen then)."""
-        now = math.nan if seen_m is None else seen_m
-        if self._n_delay == 0:
-            return now
-        old = self._seen[self._head]
-        self._seen[self._head] = now
-        self._head = (self._head + 1) % self._n_delay
-        return old
+    def _normal_block(self) -> None:
+        """Draw the next block of standard normals for the motor noise."""
+        self._rng.standard_normal(out=self._block)
+        self._normals = self._block.tolist()
+        self._next = 0
 
     def hand_force_n(self, view: OperatorView) -> float:
         """The hand's force on the handle this tick, in [N] (see the class docstring)."""
         p, ref, t = self.params, self.reference, view.time_s
-        seen = self._delayed_seen(view.seen_drawer_m)
+        # Push this tick's seen drawer into the ring; take the one seen τ_v ago (NaN: nothing
+        # seen then).
+        seen_now = view.seen_drawer_m
+        seen = math.nan if seen_now is None else seen_now
+        if self._n_delay != 0:
+            ring, head = self._seen, self._head
+            seen, ring[head] = ring[head], seen
+            self._head = (head + 1) % self._n_delay
         error = 0.0
         if not math.isnan(seen):
             raw = ref.position_m(t - self.visual_delay_s) - seen
             db = p.visual_deadband_m
             error = raw - db if raw > db else (raw + db if raw < -db else 0.0)
-        lead_t = t + p.anticipation_s
-        intent = ref.position_m(lead_t) + p.correction_gain * error + self._xi_m
+        lead_position_m, lead_velocity_m_s = ref.position_velocity(t + p.anticipation_s)
+        intent = lead_position_m + p.correction_gain * error + self._xi_m
         command = self._k * (intent - view.handle_position_m) + self._b * (
-            ref.velocity_m_s(lead_t) - view.handle_velocity_m_s
+            lead_velocity_m_s - view.handle_velocity_m_s
         )
         # Integrate the correction only while the arm is not already at full strength.
         if abs(command) < p.max_force_n or command * error < 0.0:
             xi = self._xi_m + self.dt_s * p.correction_rate_1_s * error
             lim = p.correction_limit_m
             self._xi_m = lim if xi > lim else (-lim if xi < -lim else xi)
-        self._noise_state = self._ar * self._noise_state + self._ar_in * self._normal()
+        # _normal, inlined: the next standard normal of the block (refilled when used up).
+        if self._next >= len(self._normals):
+            self._normal_block()
+        z = self._normals[self._next]
+        self._next += 1
+        self._noise_state = self._ar * self._noise_state + self._ar_in * z
         noise = (p.noise_force_fraction * abs(command) + p.noise_floor_n) * self._noise_state
         force = command + noise
         fmax = p.max_force_n

@@ -25,11 +25,22 @@ booleans. No other key is allowed. Decoding checks, in this order: length, msgpa
 map whose keys are strings each present once, no extension types (UNDECODABLE), ``v``
 (WRONG_VERSION), ``type`` (WRONG_TYPE), the key set (BAD_FIELD), then each field in table
 order (BAD_FIELD, NOT_FINITE, OUT_OF_RANGE); the first failure is reported.
+
+:func:`encode` writes the keys in table order with a fixed layout: ``seq``, ``tick``,
+``wall_ns`` and ``ep`` as msgpack uint64 (``0xcf``), ``v`` and ``flags`` as positive fixints
+(one byte), every float as a float64 (``0xcb``), so a message's length depends only on its
+type and session id. That is one of the encodings the format allows, not a narrower format:
+the decoders accept any msgpack encoding of the map. A payload laid out exactly so is decoded
+with one ``struct`` unpack and checked by packing the values back and comparing the bytes
+(equal only if every key, type byte and header is the template's); anything else goes through
+msgpack and the checks above. Both paths accept and reject the same payloads, for the same
+reasons.
 """
 
 import functools
 import math
 import numbers
+import struct
 from collections.abc import Callable
 from typing import Any, Final, Literal, NoReturn
 
@@ -122,6 +133,160 @@ _FEEDBACK_KEYS_N: Final = len(_FEEDBACK_KEYS)
 _SESSION_ID_MEMO_SIZE: Final = 8
 """Session-id strings whose verdict is remembered (a link carries one or two)."""
 
+# Precomputed bounds and masks: a negated or inverted global costs an allocation per use.
+_NEG_POSITION_LIMIT_M: Final = -POSITION_LIMIT_M
+_NEG_VELOCITY_LIMIT_M_S: Final = -VELOCITY_LIMIT_M_S
+_NEG_FORCE_LIMIT_N: Final = -FORCE_LIMIT_N
+_COMMAND_BAD_FLAGS: Final = ~COMMAND_FLAGS_MASK
+_FEEDBACK_BAD_FLAGS: Final = ~FEEDBACK_FLAGS_MASK
+
+# -- the fixed layout (see the module docstring) ----------------------------------------------
+# A layout is the msgpack bytes of the map with the values cut out: a head (map header, type,
+# version, "sid" and the session id's str header), the session id, then per field its key and
+# type byte followed by the value, as struct codes: Q uint64, d float64, B a positive fixint
+# (its own type byte; valid flags are < 0x80).
+_TYPE_BYTES: Final = {"Q": b"\xcf", "d": b"\xcb", "B": b""}  # B: a positive fixint
+_COMMAND_LAYOUT_FIELDS: Final = (
+    ("seq", "Q"),
+    ("tick", "Q"),
+    ("t_s", "d"),
+    ("wall_ns", "Q"),
+    ("ep", "Q"),
+    ("x_m", "d"),
+    ("v_m_s", "d"),
+    ("e_in_j", "d"),
+    ("e_out_j", "d"),
+    ("flags", "B"),
+)
+_FEEDBACK_LAYOUT_FIELDS: Final = (
+    ("seq", "Q"),
+    ("tick", "Q"),
+    ("t_s", "d"),
+    ("wall_ns", "Q"),
+    ("ep", "Q"),
+    ("f_n", "d"),
+    ("x_m", "d"),
+    ("v_m_s", "d"),
+    ("drawer_m", "d"),
+    ("e_in_j", "d"),
+    ("e_out_j", "d"),
+    ("flags", "B"),
+)
+_MAX_SESSION_BYTES: Final = 64
+"""Longest session id (``keys.SESSION_ID_MAX_LEN``; ASCII, so as many bytes)."""
+_MEMO_LIMIT: Final = 64
+"""Entries a layout memo holds before it is cleared (a link uses one or two session ids)."""
+
+
+def _key_bytes(key: str, code: str) -> bytes:
+    """A field's constant part in the layout: the packed key, then the value's type byte."""
+    packed: bytes = msgpack.packb(key)
+    return packed + _TYPE_BYTES[code]
+
+
+def _layout_head(msg_type: MsgType, n_keys: int, sid_len: int) -> bytes:
+    """Map header, ``type``, ``v``, the ``sid`` key and the str header of an ``sid_len`` id."""
+    packed: bytes = msgpack.packb({"type": msg_type, "v": SCHEMA_VERSION})
+    sid_header = bytes((0xA0 | sid_len,)) if sid_len < 32 else bytes((0xD9, sid_len))
+    entries = (0x80 | n_keys).to_bytes(1, "big")
+    sid_key: bytes = msgpack.packb("sid")
+    return entries + packed[1:] + sid_key + sid_header
+
+
+def _layout_formats(
+    fields: tuple[tuple[str, str], ...], head_len: int, sid_len: int
+) -> tuple[str, str]:
+    """The struct formats of a layout (pack: constants as ``s`` fields; unpack: them skipped).
+
+    With ``sid_len`` 0 the session id is part of the head (a per-session encoder).
+    """
+    sid = f"{sid_len}s" if sid_len else ""
+    pack_fmt = f">{head_len}s{sid}"
+    unpack_fmt = f">{head_len}x{sid}"
+    for key, code in fields:
+        n = len(_key_bytes(key, code))
+        pack_fmt += f"{n}s{code}"
+        unpack_fmt += f"{n}x{code}"
+    return pack_fmt, unpack_fmt
+
+
+_Layout = tuple[bytes, Callable[..., bytes], Callable[[bytes], tuple[Any, ...]]]
+"""(head, pack, unpack) of one message type and session-id length."""
+
+
+def _build_layouts(msg_type: MsgType, fields: tuple[tuple[str, str], ...]) -> dict[int, _Layout]:
+    """The layouts of one message type for every session-id length, by encoded size."""
+    layouts: dict[int, _Layout] = {}
+    for sid_len in range(1, _MAX_SESSION_BYTES + 1):
+        head = _layout_head(msg_type, 3 + len(fields), sid_len)
+        pack_fmt, unpack_fmt = _layout_formats(fields, len(head), sid_len)
+        packer, unpacker = struct.Struct(pack_fmt), struct.Struct(unpack_fmt)
+        assert packer.size == unpacker.size
+        layouts[packer.size] = (head, packer.pack, unpacker.unpack)
+    return layouts
+
+
+_COMMAND_LAYOUTS: Final = _build_layouts(COMMAND_TYPE, _COMMAND_LAYOUT_FIELDS)
+_FEEDBACK_LAYOUTS: Final = _build_layouts(FEEDBACK_TYPE, _FEEDBACK_LAYOUT_FIELDS)
+(
+    _K_SEQ,
+    _K_TICK,
+    _K_T,
+    _K_WALL,
+    _K_EP,
+    _K_X,
+    _K_V,
+    _K_EIN,
+    _K_EOUT,
+    _K_FLAGS,
+) = (_key_bytes(key, code) for key, code in _COMMAND_LAYOUT_FIELDS)
+_K_F = _key_bytes("f_n", "d")
+_K_DRAWER = _key_bytes("drawer_m", "d")
+_new_tuple: Final = tuple.__new__
+"""Builds a message from a tuple in field order (spares the named tuple's Python ``__new__``)."""
+
+_Encoder = tuple[bytes, Callable[..., bytes]]
+"""(head with the session id, pack) of one message type and one session id."""
+_COMMAND_ENCODERS: dict[str, _Encoder] = {}
+_FEEDBACK_ENCODERS: dict[str, _Encoder] = {}
+_SESSIONS: dict[bytes, str] = {}
+"""Session ids seen by the decoders' template path and found valid, by their bytes."""
+
+
+def _encoder(
+    session_id: str,
+    encoders: dict[str, _Encoder],
+    msg_type: MsgType,
+    fields: tuple[tuple[str, str], ...],
+) -> _Encoder:
+    """The layout of one (valid) session id: (head with the id, pack), built on first use."""
+    encoder = encoders.get(session_id)
+    if encoder is None:
+        sid = session_id.encode()
+        head = _layout_head(msg_type, 3 + len(fields), len(sid)) + sid
+        pack_fmt, _ = _layout_formats(fields, len(head), 0)
+        encoder = (head, struct.Struct(pack_fmt).pack)
+        if len(encoders) >= _MEMO_LIMIT:
+            encoders.clear()
+        encoders[session_id] = encoder
+    return encoder
+
+
+def _session_of(sid: bytes) -> str | None:
+    """The session id in a template payload's ``sid`` bytes if it is valid, else None."""
+    session_id = _SESSIONS.get(sid)
+    if session_id is None:
+        try:
+            text = sid.decode()
+        except UnicodeDecodeError:
+            return None
+        if not is_valid_session_id(text):
+            return None
+        if len(_SESSIONS) >= _MEMO_LIMIT:
+            _SESSIONS.clear()
+        session_id = _SESSIONS[sid] = text
+    return session_id
+
 
 def encode(msg: LinkMsg) -> bytes:
     """Encode a message for the wire, validating it first.
@@ -134,7 +299,8 @@ def encode(msg: LinkMsg) -> bytes:
         msg: the message to send.
 
     Returns:
-        The msgpack bytes (about 170 bytes).
+        The msgpack bytes (165 bytes for a command, 195 for a feedback, with a 9-character
+        session id; one more byte per further character).
 
     Raises:
         MessageRejectedError: BAD_FIELD, NOT_FINITE or OUT_OF_RANGE if a field is of the
@@ -152,24 +318,13 @@ def encode(msg: LinkMsg) -> bytes:
                 session_id, seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j, flags
             )
         ):
-            packed: bytes = msgpack.packb(
-                {
-                    "type": COMMAND_TYPE,
-                    "v": version,
-                    "sid": session_id,
-                    "seq": seq,
-                    "tick": tick,
-                    "t_s": t_s,
-                    "wall_ns": wall_ns,
-                    "ep": ep,
-                    "x_m": x_m,
-                    "v_m_s": v_m_s,
-                    "e_in_j": e_in_j,
-                    "e_out_j": e_out_j,
-                    "flags": flags,
-                }
+            head, pack = _COMMAND_ENCODERS.get(session_id) or _encoder(
+                session_id, _COMMAND_ENCODERS, COMMAND_TYPE, _COMMAND_LAYOUT_FIELDS
             )
-            return packed
+            return pack(
+                head, _K_SEQ, seq, _K_TICK, tick, _K_T, t_s, _K_WALL, wall_ns, _K_EP, ep,
+                _K_X, x_m, _K_V, v_m_s, _K_EIN, e_in_j, _K_EOUT, e_out_j, _K_FLAGS, flags,
+            )
     elif type(msg) is FeedbackMsg:
         (
             version,
@@ -206,26 +361,14 @@ def encode(msg: LinkMsg) -> bytes:
                 flags,
             )
         ):
-            packed = msgpack.packb(
-                {
-                    "type": FEEDBACK_TYPE,
-                    "v": version,
-                    "sid": session_id,
-                    "seq": seq,
-                    "tick": tick,
-                    "t_s": t_s,
-                    "wall_ns": wall_ns,
-                    "ep": ep,
-                    "f_n": f_n,
-                    "x_m": x_m,
-                    "v_m_s": v_m_s,
-                    "drawer_m": drawer_m,
-                    "e_in_j": e_in_j,
-                    "e_out_j": e_out_j,
-                    "flags": flags,
-                }
+            head, pack = _FEEDBACK_ENCODERS.get(session_id) or _encoder(
+                session_id, _FEEDBACK_ENCODERS, FEEDBACK_TYPE, _FEEDBACK_LAYOUT_FIELDS
             )
-            return packed
+            return pack(
+                head, _K_SEQ, seq, _K_TICK, tick, _K_T, t_s, _K_WALL, wall_ns, _K_EP, ep,
+                _K_F, f_n, _K_X, x_m, _K_V, v_m_s, _K_DRAWER, drawer_m, _K_EIN, e_in_j,
+                _K_EOUT, e_out_j, _K_FLAGS, flags,
+            )
     return _encode_converted(msg)
 
 
@@ -282,9 +425,37 @@ def _encode_converted(msg: LinkMsg) -> bytes:
             value=wire["v"],
             allowed=str(SCHEMA_VERSION),
         )
-    check(wire)
-    packed: bytes = msgpack.packb(wire)  # use_bin_type=True is msgpack's default since 1.0
-    return packed
+    checked = check(wire)
+    if type(checked) is CommandMsg:
+        return _pack_command(checked)
+    assert type(checked) is FeedbackMsg
+    return _pack_feedback(checked)
+
+
+def _pack_command(msg: CommandMsg) -> bytes:
+    """The wire bytes of a command known to be valid, in the fixed layout."""
+    (_, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j, e_out_j, flags, ep) = msg
+    head, pack = _COMMAND_ENCODERS.get(session_id) or _encoder(
+        session_id, _COMMAND_ENCODERS, COMMAND_TYPE, _COMMAND_LAYOUT_FIELDS
+    )
+    return pack(
+        head, _K_SEQ, seq, _K_TICK, tick, _K_T, t_s, _K_WALL, wall_ns, _K_EP, ep,
+        _K_X, x_m, _K_V, v_m_s, _K_EIN, e_in_j, _K_EOUT, e_out_j, _K_FLAGS, flags,
+    )
+
+
+def _pack_feedback(msg: FeedbackMsg) -> bytes:
+    """The wire bytes of a feedback known to be valid, in the fixed layout."""
+    (_, session_id, seq, tick, t_s, wall_ns, f_n, x_m, v_m_s, drawer_m, e_in_j, e_out_j, flags,
+     ep) = msg
+    head, pack = _FEEDBACK_ENCODERS.get(session_id) or _encoder(
+        session_id, _FEEDBACK_ENCODERS, FEEDBACK_TYPE, _FEEDBACK_LAYOUT_FIELDS
+    )
+    return pack(
+        head, _K_SEQ, seq, _K_TICK, tick, _K_T, t_s, _K_WALL, wall_ns, _K_EP, ep, _K_F, f_n,
+        _K_X, x_m, _K_V, v_m_s, _K_DRAWER, drawer_m, _K_EIN, e_in_j, _K_EOUT, e_out_j,
+        _K_FLAGS, flags,
+    )
 
 
 def decode_command(data: Payload) -> CommandMsg:
@@ -301,6 +472,34 @@ def decode_command(data: Payload) -> CommandMsg:
             WRONG_TYPE, BAD_FIELD, NOT_FINITE or OUT_OF_RANGE; never anything else, whatever
             ``data`` holds.
     """
+    if type(data) is bytes:
+        layout = _COMMAND_LAYOUTS.get(len(data))
+        if layout is not None:
+            # The template path (module docstring): the unpacked values packed back give the
+            # same bytes only if every constant byte is the layout's, so this is the map
+            # msgpack would decode; struct's codes make the types right, leaving the ranges.
+            head, pack, unpack = layout
+            (sid, seq, tick, t_s, wall_ns, ep, x_m, v_m_s, e_in_j, e_out_j, flags) = unpack(data)
+            if (
+                pack(
+                    head, sid, _K_SEQ, seq, _K_TICK, tick, _K_T, t_s, _K_WALL, wall_ns, _K_EP, ep,
+                    _K_X, x_m, _K_V, v_m_s, _K_EIN, e_in_j, _K_EOUT, e_out_j, _K_FLAGS, flags,
+                )
+                == data
+                and (seq | tick | wall_ns | ep) <= INT_FIELD_MAX  # uint64: all >= 0
+                and 0.0 <= t_s <= TIME_MAX_S  # False for NaN, as every range below
+                and _NEG_POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+                and _NEG_VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+                and 0.0 <= e_in_j <= ENERGY_MAX_J
+                and 0.0 <= e_out_j <= ENERGY_MAX_J
+                and not flags & _COMMAND_BAD_FLAGS
+                and (session_id := _SESSIONS.get(sid) or _session_of(sid)) is not None
+            ):
+                return _new_tuple(
+                    CommandMsg,
+                    (SCHEMA_VERSION, session_id, seq, tick, t_s, wall_ns, x_m, v_m_s, e_in_j,
+                     e_out_j, flags, ep),
+                )
     obj = _unpack(data)
     msg = _fast_command(obj)
     if msg is None:
@@ -321,6 +520,35 @@ def decode_feedback(data: Payload) -> FeedbackMsg:
     Raises:
         MessageRejectedError: as :func:`decode_command`.
     """
+    if type(data) is bytes:
+        layout = _FEEDBACK_LAYOUTS.get(len(data))
+        if layout is not None:  # the template path: see decode_command
+            head, pack, unpack = layout
+            (sid, seq, tick, t_s, wall_ns, ep, f_n, x_m, v_m_s, drawer_m, e_in_j, e_out_j,
+             flags) = unpack(data)
+            if (
+                pack(
+                    head, sid, _K_SEQ, seq, _K_TICK, tick, _K_T, t_s, _K_WALL, wall_ns, _K_EP, ep,
+                    _K_F, f_n, _K_X, x_m, _K_V, v_m_s, _K_DRAWER, drawer_m, _K_EIN, e_in_j,
+                    _K_EOUT, e_out_j, _K_FLAGS, flags,
+                )
+                == data
+                and (seq | tick | wall_ns | ep) <= INT_FIELD_MAX
+                and 0.0 <= t_s <= TIME_MAX_S
+                and _NEG_FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
+                and _NEG_POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+                and _NEG_VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+                and _NEG_POSITION_LIMIT_M <= drawer_m <= POSITION_LIMIT_M
+                and 0.0 <= e_in_j <= ENERGY_MAX_J
+                and 0.0 <= e_out_j <= ENERGY_MAX_J
+                and not flags & _FEEDBACK_BAD_FLAGS
+                and (session_id := _SESSIONS.get(sid) or _session_of(sid)) is not None
+            ):
+                return _new_tuple(
+                    FeedbackMsg,
+                    (SCHEMA_VERSION, session_id, seq, tick, t_s, wall_ns, f_n, x_m, v_m_s,
+                     drawer_m, e_in_j, e_out_j, flags, ep),
+                )
     obj = _unpack(data)
     msg = _fast_feedback(obj)
     if msg is None:
@@ -470,28 +698,27 @@ def _command_ok(
     One boolean expression, the fast path of both encoding and decoding; False sends the caller
     to the field-by-field checks that find the first bad field (or convert ints sent for floats).
     """
+    # The four counters in one range check: for ints, 0 <= a | b | c | d <= 2**63-1 exactly
+    # when each is (an OR is negative if any operand is, and >= 2**63 if any is). A negative
+    # flags value has bits outside every mask.
     return (
         type(seq) is int
-        and 0 <= seq <= INT_FIELD_MAX
         and type(tick) is int
-        and 0 <= tick <= INT_FIELD_MAX
+        and type(wall_ns) is int
+        and type(ep) is int
+        and 0 <= (seq | tick | wall_ns | ep) <= INT_FIELD_MAX
         and type(t_s) is float
         and 0.0 <= t_s <= TIME_MAX_S
-        and type(wall_ns) is int
-        and 0 <= wall_ns <= INT_FIELD_MAX
-        and type(ep) is int
-        and 0 <= ep <= INT_FIELD_MAX
         and type(x_m) is float
-        and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+        and _NEG_POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
         and type(v_m_s) is float
-        and -VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+        and _NEG_VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
         and type(e_in_j) is float
         and 0.0 <= e_in_j <= ENERGY_MAX_J
         and type(e_out_j) is float
         and 0.0 <= e_out_j <= ENERGY_MAX_J
         and type(flags) is int
-        and 0 <= flags
-        and not flags & ~COMMAND_FLAGS_MASK
+        and not flags & _COMMAND_BAD_FLAGS
         and type(session_id) is str
         and _is_valid_session_str(session_id)
     )
@@ -515,30 +742,26 @@ def _feedback_ok(
     """Whether a feedback's fields are right as they stand; see :func:`_command_ok`."""
     return (
         type(seq) is int
-        and 0 <= seq <= INT_FIELD_MAX
         and type(tick) is int
-        and 0 <= tick <= INT_FIELD_MAX
+        and type(wall_ns) is int
+        and type(ep) is int
+        and 0 <= (seq | tick | wall_ns | ep) <= INT_FIELD_MAX  # see _command_ok
         and type(t_s) is float
         and 0.0 <= t_s <= TIME_MAX_S
-        and type(wall_ns) is int
-        and 0 <= wall_ns <= INT_FIELD_MAX
-        and type(ep) is int
-        and 0 <= ep <= INT_FIELD_MAX
         and type(f_n) is float
-        and -FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
+        and _NEG_FORCE_LIMIT_N <= f_n <= FORCE_LIMIT_N
         and type(x_m) is float
-        and -POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
+        and _NEG_POSITION_LIMIT_M <= x_m <= POSITION_LIMIT_M
         and type(v_m_s) is float
-        and -VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
+        and _NEG_VELOCITY_LIMIT_M_S <= v_m_s <= VELOCITY_LIMIT_M_S
         and type(drawer_m) is float
-        and -POSITION_LIMIT_M <= drawer_m <= POSITION_LIMIT_M
+        and _NEG_POSITION_LIMIT_M <= drawer_m <= POSITION_LIMIT_M
         and type(e_in_j) is float
         and 0.0 <= e_in_j <= ENERGY_MAX_J
         and type(e_out_j) is float
         and 0.0 <= e_out_j <= ENERGY_MAX_J
         and type(flags) is int
-        and 0 <= flags
-        and not flags & ~FEEDBACK_FLAGS_MASK
+        and not flags & _FEEDBACK_BAD_FLAGS
         and type(session_id) is str
         and _is_valid_session_str(session_id)
     )

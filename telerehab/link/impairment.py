@@ -155,6 +155,7 @@ class Impairment:
         # draw calls (the random streams are the same either way).
         self._fixed_delay = None if config.jitter_s > 0.0 else self._draw_delay()
         self._lossless = config.loss == "none"
+        self._preserve_order = config.preserve_order
         self._pushed = 0
         self._lost = 0
         self._overflowed = 0
@@ -235,7 +236,7 @@ class Impairment:
             self._lost += 1
             return None
         due = now + delay
-        if self._config.preserve_order and due < self._last_due:
+        if self._preserve_order and due < self._last_due:
             due = self._last_due
         self._last_due = due
         return due

@@ -187,6 +187,8 @@ class LinkReceiver(Generic[MsgT]):
         """
         self._decoder: Callable[[bytes], MsgT] = decoder
         self._config = config
+        self._session_id = config.session_id  # the per-message fields, looked up once
+        self._tick_period_s = config.tick_period_s
         self._received = 0
         self._accepted = 0
         self._dropped = 0
@@ -276,7 +278,7 @@ class LinkReceiver(Generic[MsgT]):
         self._received += 1
         try:
             msg = self._decoder(data)
-            if msg.session_id != self._config.session_id:
+            if msg.session_id != self._session_id:
                 raise MessageRejectedError(
                     RejectReason.WRONG_SESSION,
                     "message of another session",
@@ -285,9 +287,7 @@ class LinkReceiver(Generic[MsgT]):
                     allowed=repr(self._config.session_id),
                 )
             if now_s is None:
-                now_s = (
-                    tick * self._config.tick_period_s if tick is not None else time.monotonic()
-                )
+                now_s = tick * self._tick_period_s if tick is not None else time.monotonic()
             if msg.epoch != self._epoch:
                 self._check_epoch(msg.epoch, now_s)
             seq = msg.seq
@@ -308,7 +308,7 @@ class LinkReceiver(Generic[MsgT]):
             self._wall_ring.add(delay_ms)
             late = delay_ms > self._deadline_ms
         if tick is not None:
-            delay_ms = (tick - msg.sender_tick) * self._config.tick_period_s * 1e3
+            delay_ms = (tick - msg.sender_tick) * self._tick_period_s * 1e3
             self._tick_ring.add(delay_ms)
             late = late or delay_ms > self._deadline_ms
         if late:

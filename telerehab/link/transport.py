@@ -253,7 +253,10 @@ class InMemoryTransport(Transport):
             self._check_open()
         if key not in self._advertised:
             self.advertise(key)
-        self._hub._deliver(key, payload if type(payload) is bytes else bytes(payload))
+        if type(payload) is not bytes:
+            payload = bytes(payload)
+        for subscription in self._hub._subscriptions.get(key, ()):  # the hub's _deliver, inline
+            subscription._put(payload)
 
     def subscribe(self, key: str) -> InMemorySubscription:
         """See :meth:`Transport.subscribe`."""

@@ -200,8 +200,8 @@ class RehabSim:
         """
         w = np.empty((2, 3)) if out is None else out
         # [f; t]_world = −[R f_s; R t_s] − [m_ee g; 0]: rows of [f_s; t_s] Rᵀ, in two calls.
-        np.matmul(self._wrench_sensor_view, self._ft_rot_t_view, out=w)
-        np.subtract(self._minus_weight, w, out=w)
+        np.matmul(self._wrench_sensor_view, self._ft_rot_t_view, w)  # out positional: no
+        np.subtract(self._minus_weight, w, w)  # keyword to parse, a call a tick
         return w[0], w[1]
 
     def drawer_end_stop_force_n(self) -> float:

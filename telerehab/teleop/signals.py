@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +29,26 @@ class SignalTable:
         self.data: NDArray[np.float64] = np.full((max(capacity, 0), len(columns)), np.nan)
         self.rows = 0
         self.dropped = 0
+        self._capacity = self.data.shape[0]
+        # A row written as native float64s straight into the array's buffer (C-contiguous,
+        # native byte order): one call, where numpy first inspects the tuple as a sequence.
+        self._row_bytes = 8 * len(columns)
+        self._pack_row = struct.Struct(f"={len(columns)}d").pack_into
 
     def append(self, values: tuple[float, ...]) -> None:
         """Write the next row (values in column order)."""
-        if self.rows >= self.data.shape[0]:
+        rows = self.rows
+        if rows >= self._capacity:
             self.dropped += 1
             return
-        self.data[self.rows] = values
-        self.rows += 1
+        try:
+            self._pack_row(self.data, rows * self._row_bytes, *values)  # type: ignore[arg-type]
+        except (struct.error, TypeError):
+            # Not a row of numbers struct takes (wrong length, None, ...): numpy's conversion
+            # and errors, as before, on a clean row.
+            self.data[rows] = np.nan
+            self.data[rows] = values
+        self.rows = rows + 1
 
     def column(self, name: str) -> NDArray[np.float64]:
         """The filled part of one column."""

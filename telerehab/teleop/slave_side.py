@@ -52,6 +52,10 @@ SLAVE_COLUMNS: Final = (
 
 _ENABLED: Final = int(CommandFlags.ENABLE)
 _HOLD: Final = int(CommandFlags.HOLD)
+# The feedback flags as plain ints: an IntFlag's | runs enum code, several µs a tick.
+_SAFE_HOLD: Final = int(FeedbackFlags.SAFE_HOLD)
+_LIMIT_ACTIVE: Final = int(FeedbackFlags.LIMIT_ACTIVE)
+_PASSIVITY: Final = int(FeedbackFlags.PASSIVITY)
 
 
 def _clip(value: float, limit: float) -> float:
@@ -130,7 +134,7 @@ class SlaveSide:
         wall_ns = time.time_ns()
         inbox = self.inbox
         cmd = inbox.take(received, tick, now_s, wall_ns)
-        age_s = inbox.age_s(now_s)
+        age_s = now_s - inbox.latest_time_s  # inbox.age_s(now_s), without the call
         alive = cmd is not None and age_s < self.watchdog_timeout_s
         wants = cmd is not None and cmd.flags & _ENABLED and not cmd.flags & _HOLD
         station = self.station
@@ -169,17 +173,17 @@ class SlaveSide:
                     age_s * 1e3,
                 )
             velocity_cmd = 0.0
-        state = station.tick(velocity_cmd_m_s=velocity_cmd)
+        state = station.tick(velocity_cmd)  # velocity_cmd_m_s
         self.last_state = state
         self._force_n += self._pc_alpha * (state.force_n - self._force_n)
         port = self.passivity.port
         flags = 0
         if not self._engaged:
-            flags |= FeedbackFlags.SAFE_HOLD
+            flags |= _SAFE_HOLD
         if state.limits_active:
-            flags |= FeedbackFlags.LIMIT_ACTIVE
+            flags |= _LIMIT_ACTIVE
         if self._pc_on:
-            flags |= FeedbackFlags.PASSIVITY
+            flags |= _PASSIVITY
         self.table.append(
             (
                 float(tick),
@@ -204,21 +208,22 @@ class SlaveSide:
                 self.passivity.dissipated_j,
             )
         )
+        # Positional, in field order (keywords cost as much as the tuple itself).
         feedback = FeedbackMsg(
-            schema_version=SCHEMA_VERSION,
-            session_id=self.session_id,
-            seq=self._seq,
-            sender_tick=tick,
-            sender_time_s=state.time_s,
-            sender_wall_time_ns=wall_ns,
-            force_n=_clip(state.force_n, FORCE_LIMIT_N),
-            position_m=state.s_m,
-            velocity_m_s=_clip(state.sd_m_s, VELOCITY_LIMIT_M_S),
-            drawer_position_m=state.drawer_m,
-            energy_in_j=port.e_in_j,
-            energy_out_j=port.e_out_j,
-            flags=int(flags),
-            epoch=self.epoch,
+            SCHEMA_VERSION,
+            self.session_id,
+            self._seq,
+            tick,  # sender_tick
+            state.time_s,  # sender_time_s
+            wall_ns,  # sender_wall_time_ns
+            _clip(state.force_n, FORCE_LIMIT_N),  # force_n
+            state.s_m,  # position_m
+            _clip(state.sd_m_s, VELOCITY_LIMIT_M_S),  # velocity_m_s
+            state.drawer_m,  # drawer_position_m
+            port.e_in_j,
+            port.e_out_j,
+            flags,  # an int (the constants above)
+            self.epoch,
         )
         self._seq += 1
         return encode(feedback)
