@@ -124,8 +124,11 @@ class SlaveStation:
             raise SceneError("robot model lacks the numeric 'max_joint_speed_rad_s'") from None
         ids = self.sim.joint_ids
         act_range = np.abs(mj.actuator_ctrlrange[:7, 1])
+        safety_cfg = dataclasses.replace(
+            cfg.safety, max_speed_m_s=cfg.safety.speed_limit_m_s(cfg.controller.mode)
+        )
         self.safety = SafetyLayer(
-            cfg.safety,
+            safety_cfg,
             self.task.origin_world_m,
             self.task.axis_world,
             (

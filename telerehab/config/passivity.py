@@ -28,6 +28,11 @@ class PassivityConfig:
             least the control period for the guarantee (the loader's bound keeps it > 0).
         max_drift_speed_m_s: with TDPA on, the slave's drift compensation adds at most this
             speed [m/s] (it catches up with the master without lunging when energy returns).
+        injection_damping_n_s_m: with TDPA on, a damper b inside the network at the master port:
+            the handle feels F_sd + b·v_m, so moving it puts b·v_m² into the network. That is
+            the energy the slave spends opening the drawer at long delays: without it the only
+            inflow is the reflected force times the handle's speed, which arrives one round trip
+            after the slave needed it, and the energy-limited slave falls behind [N·s/m].
     """
 
     mode: PassivityMode = "off"
@@ -38,6 +43,7 @@ class PassivityConfig:
     force_filter_hz: float = bounded(30.0, gt=0.0, le=500.0)
     energy_use_time_s: float = bounded(0.05, gt=0.0, le=10.0)
     max_drift_speed_m_s: float = bounded(0.03, ge=0.0, le=1.0)
+    injection_damping_n_s_m: float = bounded(40.0, ge=0.0, le=1e4)
 
     def __post_init__(self) -> None:
         check_bounds(self)

@@ -214,6 +214,11 @@ class SafetyConfig:
     Attributes:
         max_force_n: largest interaction force the slave will push with, along the task axis [N].
         max_speed_m_s: largest end-effector reference speed [m/s].
+        tmkt_max_speed_m_s: in TMKT the reference speed is capped lower [m/s]: a remote
+            therapist learns of a contact one round trip late, and the impact on a stiff contact
+            grows with the approach speed (measured in the delay sweep's blocked drawer: about
+            90 N at 0.27 m/s, 76 N at 0.22 m/s, 50 N at 0.12 m/s). The demonstrations at low
+            delay peak near 0.09 m/s.
         max_accel_m_s2: largest reference acceleration fed forward [m/s²].
         axis_range_m: soft limits of the reference along the task axis [m] (0 = home, the
             closed drawer); set just beyond the drawer's travel so the end stops are met slowly.
@@ -229,6 +234,7 @@ class SafetyConfig:
 
     max_force_n: float = bounded(60.0, gt=0.0, le=500.0)
     max_speed_m_s: float = bounded(0.3, gt=0.0, le=2.0)
+    tmkt_max_speed_m_s: float = bounded(0.12, gt=0.0, le=2.0)
     max_accel_m_s2: float = bounded(3.0, gt=0.0, le=50.0)
     axis_range_m: tuple[float, float] = (-0.002, 0.252)
     approach_accel_m_s2: float = bounded(0.5, gt=0.0, le=20.0)
@@ -238,6 +244,12 @@ class SafetyConfig:
     joint_velocity_scale: float = bounded(1.0, gt=0.0, le=1.0)
     joint_margin_rad: float = bounded(0.1, ge=0.0, le=0.5)
     torque_scale: float = bounded(1.0, gt=0.0, le=1.0)
+
+    def speed_limit_m_s(self, mode: str) -> float:
+        """The reference speed limit in a control mode (TMKT: the lower of the two) [m/s]."""
+        if mode == "tmkt":
+            return min(self.max_speed_m_s, self.tmkt_max_speed_m_s)
+        return self.max_speed_m_s
 
     def __post_init__(self) -> None:
         check_bounds(self)

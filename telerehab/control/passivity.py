@@ -86,13 +86,15 @@ class SlavePassivity:
         self.dissipated_j = 0.0
         self.active_ticks = 0
 
-    def velocity(self, v_md_m_s: float, force_opposing_n: float) -> float:
+    def velocity(self, v_md_m_s: float, force_opposing_n: float, account: bool = True) -> float:
         """The velocity command after the PC, from the desired one and F_s [m/s].
 
         Args:
             v_md_m_s: v_md, the velocity the master asks for (with drift compensation) [m/s].
             force_opposing_n: F_s, the force opposing positive motion at the slave (the last
                 measurement) [N].
+            account: add this tick's port power with v_ref; False when the caller accounts the
+                velocity actually applied (after the safety layer) with :meth:`account`.
 
         Returns:
             v_ref (equal to v_md when the energy suffices).
@@ -110,8 +112,17 @@ class SlavePassivity:
                 v_ref = allowed_w / force_opposing_n
                 self.active_ticks += 1
                 self.dissipated_j += dt * (out_power - allowed_w)
-        port.add(-force_opposing_n * v_ref)
+        if account:
+            port.add(-force_opposing_n * v_ref)
         return v_ref
+
+    def account(self, force_opposing_n: float, v_applied_m_s: float) -> None:
+        """Add this tick's port power with the velocity the slave's reference really moved at.
+
+        The safety layer may slow or stop the reference (speed, workspace and force limits):
+        the network then delivers only F_s times what was applied, not what was asked for.
+        """
+        self.port.add(-force_opposing_n * v_applied_m_s)
 
 
 class MasterPassivity:

@@ -41,6 +41,11 @@ BLOCKED_AT_M: Final = 0.20
 OSCILLATION_WINDOW_S: Final = 2.0
 OSCILLATION_SMOOTH_S: Final = 0.5
 OSCILLATION_FORCE_N: Final = 5.0
+GENERATED_ENERGY_J: Final = 0.5
+"""Unstable when the link generated more than this energy (the network's energy growth) [J].
+
+Measured in the stiff contact without passivity control: 0.14 J at 0 ms (the one tick of any
+sampled loop), 1.5 J at 5 ms, 6 J at 20 ms; with TDPA at most E_tol (1 mJ) at every delay."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,12 +133,30 @@ def oscillation(signal: F64, window: int, smooth: int) -> float:
     return float(resid.max() - resid.min())
 
 
+def network_generated_j(
+    master_in_j: F64, master_out_j: F64, slave_in_j: F64, slave_out_j: F64
+) -> float:
+    """The most energy the link created: max over ticks of (out − in) summed over both ports [J].
+
+    A passive network never gives out more than it took in; a delayed direct force reflection
+    does (the energy growth behind its instability). The two sides' rows are the same ticks
+    in lockstep; the shorter run bounds the comparison.
+    """
+    n = min(master_in_j.size, slave_in_j.size)
+    if n == 0:
+        return 0.0
+    out = master_out_j[:n] + slave_out_j[:n]
+    return float(np.max(out - master_in_j[:n] - slave_in_j[:n]))
+
+
 def contact_metrics(master: MasterSide, slave: SlaveSide, force_limit_n: float) -> dict[str, Any]:
     """Figures of the stiff-contact trial and the stability verdict (rule in the README).
 
-    Unstable when the interaction force reached the slave's force limit, or when the force
+    Unstable when the interaction force reached the slave's force limit, when the force
     still oscillates over the last 2 s (peak-to-peak about its 0.5 s moving average above 5 N)
-    while the therapist pushes steadily.
+    while the therapist pushes steadily, or when the link generated energy: the energy out of
+    the network at both ports minus the energy into it (each side's own port observer, same
+    tick) rose above ``GENERATED_ENERGY_J``.
     """
     st, mt = slave.table, master.table
     force = st.column("force_n")
@@ -144,9 +167,18 @@ def contact_metrics(master: MasterSide, slave: SlaveSide, force_limit_n: float) 
     peak = float(np.abs(force).max())
     # The handle's wiggle is reported, not judged: with the rendered force saturated at the
     # device's limit the operator's own motor noise moves it (measured: 7 mm at 0 ms delay).
-    unstable = peak >= force_limit_n or f_osc > OSCILLATION_FORCE_N
+    generated = network_generated_j(
+        mt.column("energy_in_j"),
+        mt.column("energy_out_j"),
+        st.column("energy_in_j"),
+        st.column("energy_out_j"),
+    )
+    unstable = (
+        peak >= force_limit_n or f_osc > OSCILLATION_FORCE_N or generated > GENERATED_ENERGY_J
+    )
     return {
         "peak_force_n": peak,
+        "network_generated_j": generated,
         "force_oscillation_n": f_osc,
         "handle_oscillation_m": h_osc,
         "stable": not unstable,
@@ -159,6 +191,7 @@ def demo_metrics(
 ) -> dict[str, float]:
     """RMS master–slave position error, rendered–measured force error, peaks, over the demos."""
     pos_err, force_err, peak, opened, dissipated = [], [], 0.0, [], 0.0
+    generated = 0.0
     for info in infos:
         ep = dataset.load(info.episode_id)
         engaged = ep.column("hold") == 0.0
@@ -176,6 +209,15 @@ def demo_metrics(
         dissipated += float(
             ep.column("pc_dissipated_j")[-1] + ep.column("master_pc_dissipated_j")[-1]
         )
+        generated = max(
+            generated,
+            network_generated_j(
+                ep.column("master_energy_in_j"),
+                ep.column("master_energy_out_j"),
+                ep.column("energy_in_j"),
+                ep.column("energy_out_j"),
+            ),
+        )
     pe = np.concatenate(pos_err) if pos_err else np.zeros(1)
     fe = np.concatenate(force_err) if force_err else np.zeros(1)
     return {
@@ -185,6 +227,7 @@ def demo_metrics(
         "drawer_opened": bool(all(opened)),
         "demos_opened": int(sum(opened)),
         "demo_dissipated_j": dissipated,
+        "demo_network_generated_j": generated,
     }
 
 
@@ -262,7 +305,9 @@ def run_delay_sweep(
             "stiff-contact trial the force still oscillates over the last "
             f"{OSCILLATION_WINDOW_S:g} s (peak-to-peak about its "
             f"{OSCILLATION_SMOOTH_S:g} s moving average > {OSCILLATION_FORCE_N:g} N) while the "
-            "therapist pushes steadily"
+            "therapist pushes steadily, or if the link generated more than "
+            f"{GENERATED_ENERGY_J:g} J (energy out of the network at both ports minus energy "
+            "in, from the port observers, which run with passivity control off too)"
         ),
         "rows": rows,
         "smallest_unstable_delay_ms": {
@@ -329,6 +374,7 @@ _PLOTTED: Final = (
     ("energy_dissipated_j", "energy dissipated by the PC [J]"),
     ("gmr_var_mean", "mean GMR variance [(mm/s)²]"),
     ("contact_force_oscillation_n", "contact: force oscillation (last 2 s) [N]"),
+    ("contact_network_generated_j", "contact: energy the link generated [J]"),
 )
 
 
@@ -390,9 +436,9 @@ def report_markdown(report: dict[str, Any]) -> str:
         f"Stability rule: {report['stability_rule']}.",
         "",
         "| delay [ms] | passivity | stable | RMS pos. err [mm] | RMS force err [N] "
-        "| peak force [N] | contact osc. [N] | PC energy [J] | opened | GMR var [(mm/s)²] "
-        "| imitation |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| peak force [N] | contact osc. [N] | link generated [J] | PC energy [J] | opened "
+        "| GMR var [(mm/s)²] | imitation |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         var = "–" if r["gmr_var_mean"] is None else f"{r['gmr_var_mean']:.1f}"
@@ -400,7 +446,8 @@ def report_markdown(report: dict[str, Any]) -> str:
             f"| {r['delay_ms']:g} | {r['passivity']} | {'yes' if r['stable'] else 'NO'} | "
             f"{r['rms_position_error_mm']:.1f} | {r['rms_force_error_n']:.2f} | "
             f"{r['peak_force_n']:.1f} | {r['contact_force_oscillation_n']:.1f} | "
-            f"{r['energy_dissipated_j']:.3f} | {r['demos_opened']}/{report['trials']} | {var} | "
+            f"{r['contact_network_generated_j']:.3f} | {r['energy_dissipated_j']:.3f} | "
+            f"{r['demos_opened']}/{report['trials']} | {var} | "
             f"{'reached' if r['imitation_reached'] else 'no'} |"
         )
     smallest = report["smallest_unstable_delay_ms"]

@@ -224,7 +224,7 @@ def safety_checks() -> dict[str, float]:
         limit and the largest measured interaction force, and the final drawer opening.
     """
     cfg = SlaveConfig()
-    limit = cfg.safety.max_speed_m_s
+    limit = cfg.safety.speed_limit_m_s("tmkt")
     run = run_tmkt(cfg, lambda t: 10.0 * limit, 3.0)
     return {
         "max_speed_limit_m_s": limit,

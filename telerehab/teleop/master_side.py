@@ -111,6 +111,7 @@ class MasterSide:
         self.passivity = MasterPassivity(cfg.passivity, self.dt_s)
         """The passivity controller (variable damper) on the rendered force."""
         self._pc_on = cfg.passivity.enabled
+        self._injection_b = cfg.passivity.injection_damping_n_s_m if self._pc_on else 0.0
         self._flags = _ENABLE | (int(CommandFlags.PASSIVITY) if self._pc_on else 0)
 
     def stats(self) -> LinkStats:
@@ -133,7 +134,7 @@ class MasterSide:
         fb = inbox.take(received, tick, now_s, wall_ns)
         if self._first_tick is None and fb is not None:
             self._start(tick, fb)
-        age_s = inbox.age_s(now_s)
+        age_s = now_s - inbox.latest_time_s  # inbox.age_s(now_s), without the call
         up = fb is not None and age_s < self.watchdog_timeout_s
         if up != self._link_up:
             self._link_up = up
@@ -147,27 +148,33 @@ class MasterSide:
         self._force_f += self._force_alpha * (force_e - self._force_f)
         rendered = self.reflection.render_n(self._force_f)
         device = self.device
-        if self._pc_on:
-            if fb is not None:
-                self.passivity.port.receive(fb.energy_in_j, fb.energy_out_j)
-            # F_m opposes positive motion of the handle: minus the force rendered on it.
-            rendered = -self.passivity.force(-rendered, device.velocity_m_s)
+        # The port is observed in both modes; the PC acts only with TDPA on. F_m opposes
+        # positive motion of the handle: minus the force rendered on it. With TDPA on, the
+        # network's own damper (``injection_damping_n_s_m``) is part of F_sd.
+        if fb is not None:
+            self.passivity.port.receive(fb.energy_in_j, fb.energy_out_j)
+        v_m = device.velocity_m_s
+        rendered = -self.passivity.force(-rendered + self._injection_b * v_m, v_m)
         reflection = self.reflection
         if self._first_tick is None:
             time_s = 0.0
             hand = 0.0
         else:
             time_s = (tick - self._first_tick) * self.dt_s + self._time_offset_s
+            # Positional (time, handle position, handle velocity, seen drawer): keywords
+            # cost a third of the construction.
             view = OperatorView(
-                time_s=time_s,
-                handle_position_m=reflection.to_slave_position_m(device.position_m),
-                handle_velocity_m_s=reflection.to_slave_velocity_m_s(device.velocity_m_s),
-                seen_drawer_m=fb.drawer_position_m if fb is not None else None,
+                time_s,
+                reflection.to_slave_position_m(device.position_m),
+                reflection.to_slave_velocity_m_s(device.velocity_m_s),
+                fb.drawer_position_m if fb is not None else None,
             )
             hand = self.operator.hand_force_n(view)
         state = device.step(hand, rendered)
         x_cmd = _clip(reflection.to_slave_position_m(state.position_m), POSITION_LIMIT_M)
         v_cmd = _clip(reflection.to_slave_velocity_m_s(state.velocity_m_s), VELOCITY_LIMIT_M_S)
+        passivity = self.passivity
+        port = passivity.port
         self.table.append(
             (
                 float(tick),
@@ -185,25 +192,26 @@ class MasterSide:
                 age_s if fb is not None else float("nan"),
                 1.0 if up else 0.0,
                 float(inbox.accepted),
-                self.passivity.port.e_in_j,
-                self.passivity.port.e_out_j,
-                self.passivity.dissipated_j,
-                self.passivity.damping_n_s_m,
+                port.e_in_j,
+                port.e_out_j,
+                passivity.dissipated_j,
+                passivity.damping_n_s_m,
             )
         )
+        # Positional, in field order (keywords cost as much as the tuple itself).
         command = CommandMsg(
-            schema_version=SCHEMA_VERSION,
-            session_id=self.session_id,
-            seq=self._seq,
-            sender_tick=tick,
-            sender_time_s=time_s,
-            sender_wall_time_ns=wall_ns,
-            position_m=x_cmd,
-            velocity_m_s=v_cmd,
-            energy_in_j=self.passivity.port.e_in_j,
-            energy_out_j=self.passivity.port.e_out_j,
-            flags=self._flags,
-            epoch=self.epoch,
+            SCHEMA_VERSION,
+            self.session_id,
+            self._seq,
+            tick,  # sender_tick
+            time_s,  # sender_time_s
+            wall_ns,  # sender_wall_time_ns
+            x_cmd,  # position_m
+            v_cmd,  # velocity_m_s
+            port.e_in_j,
+            port.e_out_j,
+            self._flags,
+            self.epoch,
         )
         self._seq += 1
         return encode(command)

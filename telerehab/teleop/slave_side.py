@@ -156,9 +156,11 @@ class SlaveSide:
                 limit = self.cfg.passivity.max_drift_speed_m_s
                 correction = limit if correction > limit else max(correction, -limit)
                 velocity_cmd = cmd.velocity_m_s + correction
-                # F_s opposes positive motion: minus the last measured force on the grip.
-                self.passivity.port.receive(cmd.energy_in_j, cmd.energy_out_j)
-                velocity_cmd = self.passivity.velocity(velocity_cmd, -self._force_n)
+            # The port is observed in both modes (the energies are in the report, and the sweep's
+            # stability rule uses them); the PC acts only with TDPA on. F_s opposes positive
+            # motion: minus the last measured force on the grip.
+            self.passivity.port.receive(cmd.energy_in_j, cmd.energy_out_j)
+            velocity_cmd = self.passivity.velocity(velocity_cmd, -self._force_n, False)
         else:
             if self._engaged:
                 self._engaged = False
@@ -175,6 +177,8 @@ class SlaveSide:
             velocity_cmd = 0.0
         state = station.tick(velocity_cmd)  # velocity_cmd_m_s
         self.last_state = state
+        # The port's power with the reference speed the safety layer let through.
+        self.passivity.account(-self._force_n, state.sd_ref_m_s)
         self._force_n += self._pc_alpha * (state.force_n - self._force_n)
         port = self.passivity.port
         flags = 0

@@ -52,8 +52,8 @@ def test_force_limit_bounds_the_sustained_push_for_a_lower_maximum() -> None:
     # force limit alone must then bound what the slave keeps pressing with (the brief impact
     # at contact speed is bounded by the approach braking, checked above).
     cfg = SlaveConfig(safety=SafetyConfig(max_force_n=15.0, axis_range_m=(-0.002, 0.30)))
-    run = checks.run_tmkt(cfg, lambda t: 0.2, 3.0)
-    settled = run.time_s > 2.0
+    run = checks.run_tmkt(cfg, lambda t: 0.2, 4.0)
+    settled = run.time_s > 3.0  # the end stop is met at ~2.1 s at the TMKT speed limit
     assert np.abs(run.force_n[settled]).max() <= 1.1 * 15.0
     assert run.limit_episodes.get("force", 0) >= 1
 

@@ -36,10 +36,14 @@ def test_every_row_has_the_documented_keys(report: dict[str, Any]) -> None:
             assert key in row, key
 
 
-def test_passivity_keeps_the_50_ms_contact_inside_the_force_limit(report: dict[str, Any]) -> None:
+def test_without_passivity_the_50_ms_link_generates_energy_and_with_it_not(
+    report: dict[str, Any],
+) -> None:
     limit = report["force_limit_n"]
     off, tdpa = _row(report, 50.0, "off"), _row(report, 50.0, "tdpa")
-    assert off["peak_force_n"] > limit and not off["stable"]
+    assert off["contact_network_generated_j"] > 0.5 and not off["stable"]
+    # TDPA keeps each port's observed energy >= -E_tol (1 mJ): the link creates at most that.
+    assert tdpa["contact_network_generated_j"] <= 2e-3
     assert tdpa["peak_force_n"] < limit and tdpa["stable"]
     assert tdpa["energy_dissipated_j"] > 0.0 and off["energy_dissipated_j"] == 0.0
     assert tdpa["drawer_opened"] and tdpa["imitation_reached"]
