@@ -235,6 +235,7 @@ def run_sweep(args: argparse.Namespace) -> int:
         passivity=modes,  # validated by SweepConfig
         trials=args.trials,
         seed=args.seed,
+        clock=args.clock,
     )
     out = Path(args.out)
     rrd = out / "recording.rrd"
@@ -401,5 +402,12 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     sweep.add_argument("--seed", type=int, default=0)
     sweep.add_argument("--out", required=True, help="run folder")
     sweep.add_argument("--rerun", default="save", help="as for `telerehab demo`")
+    sweep.add_argument(
+        "--clock",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="lockstep: one process, simulated time (default); realtime: every trial as two "
+        "processes over Zenoh on loopback at 1 kHz",
+    )
     _add_common(sweep)
     sweep.set_defaults(func=_cmd_experiment)

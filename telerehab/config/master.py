@@ -256,6 +256,9 @@ class MasterConfig:
             command direction.
         clock: real time or lockstep.
         passivity: time-domain passivity control of the force reflection (the master's PC).
+        push_after_reference_n: once their reference has ended, the simulated therapist pushes
+            this much more into the drawer and holds (the delay sweep's stiff-contact
+            condition, :class:`telerehab.humans.contact.KeepPushing`) [N]; 0 = no push.
     """
 
     seed: int = bounded(0, ge=0)
@@ -272,6 +275,7 @@ class MasterConfig:
     )
     clock: ClockConfig = field(default_factory=ClockConfig)
     passivity: PassivityConfig = field(default_factory=PassivityConfig)
+    push_after_reference_n: float = bounded(0.0, ge=0.0, le=50.0)
 
     def __post_init__(self) -> None:
         check_bounds(self)

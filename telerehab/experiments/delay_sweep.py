@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import socket
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from telerehab.config.dump import to_toml
 from telerehab.config.link import with_overrides
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
@@ -19,16 +22,21 @@ from telerehab.control.passivity import PassivityMode
 from telerehab.data import Dataset, EpisodeInfo
 from telerehab.errors import ConfigError
 from telerehab.experiments import figures
-from telerehab.experiments.demonstrations import SessionPlan, record_session, tmkt_config
+from telerehab.experiments.demonstrations import (
+    TMKT_COLUMNS,
+    SessionPlan,
+    record_session,
+    run_tmkt_trial_processes,
+    tmkt_config,
+)
 from telerehab.experiments.imitation import run_imitation
 from telerehab.experiments.modality import demonstrations_of
 from telerehab.experiments.report_json import json_ready, write_report
-from telerehab.humans.contact import KeepPushing
 from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
-from telerehab.teleop.master_side import MasterSide
-from telerehab.teleop.session import build_therapist, run_pair
-from telerehab.teleop.slave_side import SlaveSide
+from telerehab.teleop.session import build_operator, build_therapist, run_pair
+from telerehab.teleop.slave_side import SLAVE_COLUMNS
+from telerehab.timing.clock import ClockMode
 
 if TYPE_CHECKING:
     from telerehab.viz import Sink
@@ -64,6 +72,8 @@ class SweepConfig:
             therapist has the same time after seeing the task).
         imitation_duration_s: length of an imitation run [s].
         push_n: the extra push into the obstacle in the stiff-contact condition [N].
+        clock: ``lockstep`` (one process, simulated time, deterministic) or ``realtime`` (each
+            trial as two real processes over Zenoh on loopback, 1 kHz wall clock).
     """
 
     delays_ms: tuple[float, ...] = (0.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 400.0)
@@ -76,6 +86,7 @@ class SweepConfig:
     trial_duration_s: float = 10.0
     imitation_duration_s: float = 12.0
     push_n: float = 5.0
+    clock: ClockMode = "lockstep"
 
     def __post_init__(self) -> None:
         if not self.delays_ms or any(not (0.0 <= d <= 2000.0) for d in self.delays_ms):
@@ -89,6 +100,8 @@ class SweepConfig:
             raise ConfigError(f"passivity = {self.passivity}: available off, tdpa")
         if not 1 <= self.trials <= 100:
             raise ConfigError(f"trials = {self.trials}: need 1 … 100")
+        if self.clock not in ("lockstep", "realtime"):
+            raise ConfigError(f"clock = {self.clock!r}: available lockstep, realtime")
 
 
 def link_configs(
@@ -149,7 +162,11 @@ def network_generated_j(
     return float(np.max(out - master_in_j[:n] - slave_in_j[:n]))
 
 
-def contact_metrics(master: MasterSide, slave: SlaveSide, force_limit_n: float) -> dict[str, Any]:
+Columns = dict[str, F64]
+"""A trial's signals: the slave's columns prefixed ``slave_``, the master's ``master_``."""
+
+
+def contact_metrics(run: Columns, dt_s: float, force_limit_n: float) -> dict[str, Any]:
     """Figures of the stiff-contact trial and the stability verdict (rule in the README).
 
     Unstable when the interaction force reached the slave's force limit, when the force
@@ -158,20 +175,19 @@ def contact_metrics(master: MasterSide, slave: SlaveSide, force_limit_n: float) 
     the network at both ports minus the energy into it (each side's own port observer, same
     tick) rose above ``GENERATED_ENERGY_J``.
     """
-    st, mt = slave.table, master.table
-    force = st.column("force_n")
-    window = round(OSCILLATION_WINDOW_S / slave.dt_s)
-    smooth = round(OSCILLATION_SMOOTH_S / slave.dt_s)
+    force = run["slave_force_n"]
+    window = round(OSCILLATION_WINDOW_S / dt_s)
+    smooth = round(OSCILLATION_SMOOTH_S / dt_s)
     f_osc = oscillation(force, window, smooth)
-    h_osc = oscillation(mt.column("handle_m"), window, smooth)
+    h_osc = oscillation(run["master_handle_m"], window, smooth)
     peak = float(np.abs(force).max())
     # The handle's wiggle is reported, not judged: with the rendered force saturated at the
     # device's limit the operator's own motor noise moves it (measured: 7 mm at 0 ms delay).
     generated = network_generated_j(
-        mt.column("energy_in_j"),
-        mt.column("energy_out_j"),
-        st.column("energy_in_j"),
-        st.column("energy_out_j"),
+        run["master_energy_in_j"],
+        run["master_energy_out_j"],
+        run["slave_energy_in_j"],
+        run["slave_energy_out_j"],
     )
     unstable = (
         peak >= force_limit_n or f_osc > OSCILLATION_FORCE_N or generated > GENERATED_ENERGY_J
@@ -182,7 +198,7 @@ def contact_metrics(master: MasterSide, slave: SlaveSide, force_limit_n: float) 
         "force_oscillation_n": f_osc,
         "handle_oscillation_m": h_osc,
         "stable": not unstable,
-        "dissipated_j": master.passivity.dissipated_j + slave.passivity.dissipated_j,
+        "dissipated_j": float(run["master_pc_dissipated_j"][-1] + run["slave_pc_dissipated_j"][-1]),
     }
 
 
@@ -249,9 +265,10 @@ def run_delay_sweep(
     for sub in ("datasets", "models", "contact", "figures"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
-    examples: dict[str, tuple[MasterSide, SlaveSide]] = {}
+    examples: dict[str, Columns] = {}
     limit = slave.safety.max_force_n
     learn_cfg = LearnConfig(seed=cfg.seed)
+    realtime = cfg.clock == "realtime"
     for delay in cfg.delays_ms:
         for mode in cfg.passivity:
             name = f"d{delay:g}ms_{mode}"
@@ -263,7 +280,14 @@ def run_delay_sweep(
                 modalities=("tmkt",),
                 trial_duration_s=cfg.trial_duration_s + 2e-3 * delay,
             )
-            infos = record_session(dataset, mcfg, scfg, plan)
+            if realtime:
+                files = _process_configs(out / "configs" / name, name, mcfg, tmkt_config(scfg))
+                infos = record_session(
+                    dataset, mcfg, scfg, plan, processes=True,
+                    master_config=str(files[0]), slave_config=str(files[1]),
+                )
+            else:
+                infos = record_session(dataset, mcfg, scfg, plan)
             note(f"{name}: demonstrations")
             row: dict[str, Any] = {
                 "delay_ms": delay,
@@ -272,11 +296,15 @@ def run_delay_sweep(
                 "loss_pct": cfg.loss_pct,
             }
             row.update(demo_metrics(dataset, infos, mcfg.reflection.force_scale))
-            contact_master, contact_slave = _contact_trial(mcfg, scfg, cfg)
-            contact = contact_metrics(contact_master, contact_slave, limit)
+            run = (
+                _contact_trial_processes(out / "configs" / name, name, mcfg, scfg, cfg)
+                if realtime
+                else _contact_trial(mcfg, scfg, cfg)
+            )
+            contact = contact_metrics(run, scfg.sim.timestep_s, limit)
             if delay == max(cfg.delays_ms):
-                examples[mode] = (contact_master, contact_slave)
-            _save_contact(out / "contact" / f"{name}.npz", contact_master, contact_slave)
+                examples[mode] = run
+            np.savez(out / "contact" / f"{name}.npz", **run)  # type: ignore[arg-type]
             note(f"{name}: stiff contact")
             row.update({f"contact_{k}": v for k, v in contact.items()})
             row["peak_force_n"] = max(row["demo_peak_force_n"], contact["peak_force_n"])
@@ -286,15 +314,15 @@ def run_delay_sweep(
             note(f"{name}: imitation")
             rows.append(row)
             if sink is not None:
-                st = contact_slave.table
                 sink.log_signals(
                     f"sweep/{name}/contact",
-                    {c: st.column(c) for c in ("s_m", "force_n", "drawer_m")},
-                    time_s=st.column("time_s"),
-                    tick=st.column("tick"),
+                    {c: run[f"slave_{c}"] for c in ("s_m", "force_n", "drawer_m")},
+                    time_s=run["slave_time_s"],
+                    tick=run["slave_tick"],
                 )
     report = {
         "experiment": "delay-sweep",
+        "clock": cfg.clock,
         "seed": cfg.seed,
         "trials": cfg.trials,
         "jitter_pct": cfg.jitter_pct,
@@ -324,23 +352,74 @@ def _smallest_unstable(rows: list[dict[str, Any]], mode: str) -> float | None:
     return min(bad) if bad else None
 
 
-def _contact_trial(
+def _contact_configs(
     mcfg: MasterConfig, scfg: SlaveConfig, cfg: SweepConfig
-) -> tuple[MasterSide, SlaveSide]:
-    therapist = build_therapist(mcfg, participant=cfg.participant, trial=0)
+) -> tuple[MasterConfig, SlaveConfig]:
+    """The stiff-contact condition: the drawer blocked, the therapist pushing on at the end."""
     blocked = dataclasses.replace(
         tmkt_config(scfg), drawer=dataclasses.replace(scfg.drawer, blocked_at_m=BLOCKED_AT_M)
     )
-    operator = KeepPushing(therapist, push_n=cfg.push_n)
-    duration = therapist.reference.end_s + 5.0 + 2e-3 * max(cfg.delays_ms)
-    result = run_pair(mcfg, blocked, operator, duration, "lockstep")
-    return result.master, result.slave
+    return dataclasses.replace(mcfg, push_after_reference_n=cfg.push_n), blocked
 
 
-def _save_contact(path: Path, master: MasterSide, slave: SlaveSide) -> None:
-    arrays = {f"slave_{c}": slave.table.column(c) for c in slave.table.columns}
-    arrays.update({f"master_{c}": master.table.column(c) for c in master.table.columns})
-    np.savez(path, **arrays)  # type: ignore[arg-type]
+def _contact_duration_s(mcfg: MasterConfig, cfg: SweepConfig) -> float:
+    therapist = build_therapist(mcfg, participant=cfg.participant, trial=0)
+    return therapist.reference.end_s + 5.0 + 2e-3 * max(cfg.delays_ms)
+
+
+def _contact_trial(mcfg: MasterConfig, scfg: SlaveConfig, cfg: SweepConfig) -> Columns:
+    pushing, blocked = _contact_configs(mcfg, scfg, cfg)
+    operator = build_operator(pushing, participant=cfg.participant, trial=0)
+    result = run_pair(pushing, blocked, operator, _contact_duration_s(mcfg, cfg), "lockstep")
+    st, mt = result.slave.table, result.master.table
+    run = {f"slave_{c}": st.column(c) for c in st.columns}
+    run.update({f"master_{c}": mt.column(c) for c in mt.columns})
+    return run
+
+
+def _process_configs(
+    folder: Path, name: str, mcfg: MasterConfig, scfg: SlaveConfig
+) -> tuple[Path, Path]:
+    """The two processes' TOML files of one sweep point: its configs, on a free loopback port."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    session = "sweep-" + name.replace(".", "p")
+    files = []
+    for role, side in (("master", mcfg), ("slave", scfg)):
+        network = dataclasses.replace(
+            side.link.network,
+            listen=(endpoint,) if role == "slave" else (),
+            connect=(endpoint,) if role == "master" else (),
+        )
+        link = dataclasses.replace(side.link, session_id=session, network=network)
+        path = folder / f"{role}.toml"
+        path.write_text(to_toml(dataclasses.replace(side, link=link)))
+        files.append(path)
+    return files[0], files[1]
+
+
+def _contact_trial_processes(
+    folder: Path, name: str, mcfg: MasterConfig, scfg: SlaveConfig, cfg: SweepConfig
+) -> Columns:
+    """The stiff contact as two real-time processes over Zenoh; master columns on slave time."""
+    pushing, blocked = _contact_configs(mcfg, scfg, cfg)
+    master_toml, slave_toml = _process_configs(folder / "contact", name, pushing, blocked)
+    therapist = build_therapist(mcfg, participant=cfg.participant, trial=0)
+    rows: list[tuple[float, ...]] = []
+    with tempfile.TemporaryDirectory(prefix="telerehab-contact-") as work:
+        run_tmkt_trial_processes(
+            str(master_toml), str(slave_toml), cfg.participant, 0,
+            _contact_duration_s(mcfg, cfg), cfg.seed, Path(work), therapist.reference,
+            blocked.patient, rows.append,
+        )
+    table = np.array(rows, dtype=float).reshape(-1, len(TMKT_COLUMNS))
+    n_slave = len(SLAVE_COLUMNS)
+    run = {f"slave_{c}": table[:, i] for i, c in enumerate(SLAVE_COLUMNS)}
+    run.update({c: table[:, i] for i, c in enumerate(TMKT_COLUMNS) if i >= n_slave})
+    run["master_hand_force_n"] = run.pop("hand_force_n")
+    return run
 
 
 def _learn_and_imitate(
@@ -382,7 +461,7 @@ def _figures(
     folder: Path,
     rows: list[dict[str, Any]],
     cfg: SweepConfig,
-    examples: dict[str, tuple[MasterSide, SlaveSide]],
+    examples: dict[str, Columns],
 ) -> None:
     series: dict[str, tuple[str, dict[str, tuple[list[float], list[float]]]]] = {}
     for key, label in _PLOTTED:
@@ -402,15 +481,15 @@ def _figures(
         )
     figures.metrics_vs_delay_figure(folder / "metrics_vs_delay.png", series)
     traces = []
-    for mode, (master, slave) in examples.items():
+    for mode, run in examples.items():
         traces.append(
             (
                 mode,
-                slave.table.column("time_s"),
-                slave.table.column("s_m"),
-                master.table.column("cmd_position_m"),
-                slave.table.column("force_n"),
-                master.table.column("rendered_force_n"),
+                run["slave_time_s"],
+                run["slave_s_m"],
+                run["master_cmd_position_m"],
+                run["slave_force_n"],
+                run["master_rendered_force_n"],
             )
         )
     if traces:

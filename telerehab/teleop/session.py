@@ -13,6 +13,7 @@ from telerehab.config.link import LinkConfig
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.errors import ConfigError
+from telerehab.humans.contact import KeepPushing
 from telerehab.humans.operator import Operator
 from telerehab.humans.reference import random_reference
 from telerehab.humans.replay import ReplayOperator, load_recording
@@ -86,7 +87,10 @@ def build_operator(cfg: MasterConfig, *, participant: int = 0, trial: int = 0) -
     if cfg.operator == "replay":
         recording = load_recording(cfg.replay.path, cfg.replay.kind)
         return ReplayOperator(recording, cfg.replay)
-    return build_therapist(cfg, participant=participant, trial=trial)
+    therapist = build_therapist(cfg, participant=participant, trial=trial)
+    if cfg.push_after_reference_n > 0.0:
+        return KeepPushing(therapist, push_n=cfg.push_after_reference_n)
+    return therapist
 
 
 def make_port(

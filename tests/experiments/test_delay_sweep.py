@@ -65,3 +65,23 @@ def test_the_same_seed_gives_the_same_report(tmp_path: Path) -> None:
                      "--rerun", "off"]) == 0
         texts.append((tmp_path / name / "report.json").read_text())
     assert texts[0] == texts[1]
+
+
+@pytest.mark.integration
+def test_the_realtime_sweep_runs_every_trial_as_two_processes(tmp_path: Path) -> None:
+    out = tmp_path / "rt"
+    assert main(["experiment", "delay-sweep", "--delays-ms", "50", "--trials", "1",
+                 "--clock", "realtime", "--out", str(out), "--quiet", "--rerun", "off"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["clock"] == "realtime"
+    off, tdpa = _row(report, 50.0, "off"), _row(report, 50.0, "tdpa")
+    # Each trial ran as `telerehab slave` + `telerehab master` from the point's own TOMLs.
+    for name in ("d50ms_off", "d50ms_tdpa"):
+        for role in ("master", "slave"):
+            assert (out / "configs" / name / f"{role}.toml").is_file()
+            assert (out / "configs" / name / "contact" / f"{role}.toml").is_file()
+    assert off["contact_network_generated_j"] > 0.5 and not off["stable"]
+    # Master columns are resampled onto the slave's wall clock: allow a few mJ beyond E_tol.
+    assert tdpa["contact_network_generated_j"] < 0.01
+    assert tdpa["stable"] and tdpa["drawer_opened"] and tdpa["imitation_reached"]
+    assert tdpa["peak_force_n"] < report["force_limit_n"]
