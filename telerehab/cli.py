@@ -237,8 +237,10 @@ def _cmd_side(args: argparse.Namespace) -> int:
                 duration_s=args.duration_s,
                 out_dir=out,
                 stop=stop,
+                participant=args.participant,
                 rerun=rerun,
                 rerun_bind=args.rerun_bind,
+                record_dir=Path(args.record) if args.record else None,
             )
     for line in report.lines():
         print(line, flush=True)
@@ -324,6 +326,13 @@ def build_parser() -> argparse.ArgumentParser:
             side.add_argument("--participant", type=int, default=0,
                               help="simulated participant number")
             side.add_argument("--trial", type=int, default=0, help="trial number")
+        else:
+            side.add_argument("--record", default=None, metavar="DATASET",
+                              help="record every master's demonstration as an episode of this "
+                                   "dataset (made if missing; a killed slave's episode is "
+                                   "recovered at the next start)")
+            side.add_argument("--participant", type=int, default=0,
+                              help="participant number written in the recorded episodes")
         side.set_defaults(func=_cmd_side)
 
     teleop = sub.add_parser("teleop", help="master and slave in one process (quick runs)")

@@ -257,11 +257,38 @@ def run_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_faults_cli(args: argparse.Namespace) -> int:
+    """Run the faults experiment with a progress bar; exit 3 if any fault failed."""
+    from telerehab.experiments.faults import FaultsConfig, parse_faults, run_faults
+
+    cfg = FaultsConfig(seed=args.seed, faults=parse_faults(args.only))
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    with _progress_bar(len(cfg.faults), "faults", not args.quiet) as bar:
+        report = run_faults(out, cfg, progress=_stepper(bar))
+    for row in report["rows"]:
+        hold_ms = row.get("time_to_hold_ms")
+        hold = "not needed" if row.get("hold_needed") is False else "–"
+        if hold_ms is not None:
+            hold = f"after {hold_ms:.0f} ms"
+        failures = f" ({'; '.join(row['failures'])})" if row.get("failures") else ""
+        print(
+            f"{row['fault']}: {'PASS' if row['passed'] else 'FAIL'}; hold {hold}, peak force "
+            f"{row.get('peak_force_n')} N, peak speed {row.get('peak_speed_m_s')} m/s, recovered "
+            f"{row.get('recovered')}, episodes lost {row.get('episodes_lost')}{failures}"
+        )
+    print(f"{len(report['rows'])} faults in {time.perf_counter() - t0:.0f} s")
+    print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
+    return 0 if report["all_passed"] else 3
+
+
 def _cmd_experiment(args: argparse.Namespace) -> int:
     if args.experiment == "assist":
         return run_assist(args)
     if args.experiment == "delay-sweep":
         return run_sweep(args)
+    if args.experiment == "faults":
+        return run_faults_cli(args)
     return run_modality(args, args.participants, args.trials, Path(args.out))
 
 
@@ -411,3 +438,19 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     )
     _add_common(sweep)
     sweep.set_defaults(func=_cmd_experiment)
+    faults = exp_sub.add_parser(
+        "faults",
+        help="crashes, link faults, a router restart and a clock jump against a live TMKT "
+        "session of two processes: the slave's safety cases",
+    )
+    faults.add_argument("--seed", type=int, default=0)
+    faults.add_argument("--out", required=True, help="run folder")
+    faults.add_argument(
+        "--only",
+        default=None,
+        metavar="NAME,...",
+        help="only these faults (master_crash, slave_crash, link_flapping, burst_loss, "
+        "delay_steps, router_restart, clock_jump); default all",
+    )
+    faults.add_argument("--quiet", action="store_true", help="no progress bar")
+    faults.set_defaults(func=_cmd_experiment)

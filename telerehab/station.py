@@ -163,6 +163,19 @@ class SlaveStation:
         self._force_world, self._torque_world = self._wrench[0], self._wrench[1]  # row views
         self._axis_xyz = tuple(self.task.axis_world.tolist())
         self._ee_mass_kg = self.sim.ee_mass_kg
+        sim = self.sim
+        self._data = sim.data
+        self._qpos_view = sim.data.qpos
+        self._drawer_adr = sim.drawer_qpos_adr if sim.has_drawer else -1
+        # The wrist sensor's [f_s; t_s] and its site's orientation R (row-major), as views.
+        fa = int(mj.sensor_adr[mj.sensor("wrist_force").id])
+        self._ft_sensor_view = sim.data.sensordata[fa : fa + 6]
+        self._ft_rot_view = sim.data.site_xmat[sim.ft_site]
+        self._minus_weight_xyz = tuple((-self._ee_mass_kg * mj.opt.gravity).tolist())
+        self._prepared = False
+        self._prep_time_s = 0.0
+        self._prep_f_axis_n = 0.0
+        self._hand_zero = True
         cut_hz = cfg.controller.tmkt_command_filter_hz
         self._cmd_alpha = 1.0 - float(np.exp(-2.0 * np.pi * cut_hz * self.dt_s))
         self.reset()
@@ -179,6 +192,8 @@ class SlaveStation:
         self._adm_v_m_s = 0.0
         self.held = False
         self._v_cmd_f = 0.0
+        self._prepared = False
+        self._hand_zero = True
 
     def hold(self, on: bool) -> None:
         """Enter or leave safe hold.
@@ -215,19 +230,11 @@ class SlaveStation:
         Returns:
             The applied state of this tick.
         """
+        if not self._prepared:
+            self.prepare()
+        self._prepared = False
         sim, dt = self.sim, self.dt_s
-        t = sim.time_s
-        q = self._q_view
-        qd = self._qd_view
-        sim.wrist_wrench_world(self._wrench)  # into the buffer whose rows these views are
-        force_world, torque_world = self._force_world, self._torque_world
-        # The sensor also feels the end-effector's own inertia; add back m_ee times the axis
-        # acceleration commanded last tick (noise-free, unlike a differentiated measurement).
-        # The reading is that of the previous physics step, driven by last tick's command.
-        acc_prev = self.controller.out.acc_axis_m_s2
-        ax, ay, az = self._axis_xyz
-        fx, fy, fz = force_world.tolist()
-        f_axis = (ax * fx + ay * fy + az * fz) + self._ee_mass_kg * acc_prev  # a·F + m_ee ẍ_prev
+        t, f_axis = self._prep_time_s, self._prep_f_axis_n
         sd_prev = self.sd_ref_m_s
         if self.held:
             s_ref, sd_ref = self.s_ref_m, 0.0
@@ -241,39 +248,81 @@ class SlaveStation:
             s_ref, sd_ref = self.s_ref_m, 0.0
         sdd_ref = (sd_ref - sd_prev) / dt
         integrate = self.mode == "tmkt" and (position_cmd_m is None or self.held)
-        s_ref, sd_ref, sdd_ref = self.safety.limit_reference(
+        safety = self.safety
+        s_ref, sd_ref, sdd_ref = safety.limit_reference(
             self._s_m, s_ref, sd_ref, sdd_ref, f_axis, t, integrate
         )
         if self.mode == "rmkt_admittance":
             self._adm_x_m, self._adm_v_m_s = s_ref, sd_ref
         self.s_ref_m, self.sd_ref_m_s = s_ref, sd_ref
-        guard = self._guard
-        if self._guard_dirty:
-            guard.fill(0.0)
-        safety = self.safety
-        # Without a crossed joint limit the guard is all zeros: the controller is given None
-        # instead, which skips adding them (x + 0.0 == x).
-        self._guard_dirty = safety.joint_guard_accel(q, qd, guard, t)
         f_fed = f_axis + assist_force_n if self._feed_force else 0.0
         controller = self.controller
-        out = controller.compute(
-            q, qd, s_ref, sd_ref, sdd_ref, f_fed, guard if self._guard_dirty else None,
-            force_world, torque_world,
+        out = controller.finish(
+            s_ref, sd_ref, sdd_ref, f_fed, self._force_world, self._torque_world
         )
         tau = self._tau
         tau[:] = out.tau_nm
         safety.saturate_torque(tau, t)
         controller.commit(tau)
         sim.set_torque(tau)
-        sim.set_hand_force(self._zero3 if hand_force_world_n is None else hand_force_world_n)
+        if hand_force_world_n is not None:
+            sim.set_hand_force(hand_force_world_n)
+            self._hand_zero = False
+        elif not self._hand_zero:
+            sim.set_hand_force(self._zero3)
+            self._hand_zero = True
         sim.step()
         s_m = self._s_m = out.s_m
+        drawer_m = 0.0 if self._drawer_adr < 0 else self._qpos_view.item(self._drawer_adr)
         # Positional, in field order (time, s, ṡ, s_ref, ṡ_ref, F, drawer, error, off-axis,
         # rotation, limits): keywords cost a fifth of the construction.
         return _station_state(
-            t, s_m, out.sd_m_s, s_ref, sd_ref, f_axis, sim.drawer_position_m, out.error_m,
+            t, s_m, out.sd_m_s, s_ref, sd_ref, f_axis, drawer_m, out.error_m,
             out.off_axis_error_m, out.rotation_error_rad, safety.monitor.any_active(),
         )
+
+    def prepare(self) -> None:
+        """Do the part of the next tick that only reads the current state, ahead of its input.
+
+        The wrist reading, the joint guard and the controller's kinematics and filters (see
+        :meth:`TDEImpedanceController.prepare`) depend on the state the last physics step left,
+        not on the command: a loop may run this while it waits for the next command (lockstep
+        over a network), and :meth:`tick` then does the rest. :meth:`tick` calls it itself
+        when it was not called since the last step; nothing may change the simulation between
+        the two.
+        """
+        q = self._q_view
+        qd = self._qd_view
+        t = self._prep_time_s = self._data.time
+        # The wrist reading rotated to the world with the end-effector's weight removed,
+        # [F; T] = −[R f_s; R t_s] − [m_ee g; 0] (RehabSim.wrist_wrench_world), in floats.
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = self._ft_rot_view.tolist()
+        f0, f1, f2, t0, t1, t2 = self._ft_sensor_view.tolist()
+        wx, wy, wz = self._minus_weight_xyz
+        fx = wx - (f0 * r0 + f1 * r1 + f2 * r2)
+        fy = wy - (f0 * r3 + f1 * r4 + f2 * r5)
+        fz = wz - (f0 * r6 + f1 * r7 + f2 * r8)
+        if not self.controller.tde_enabled:  # the model-based branch cancels it with −Jᵀ F
+            self._wrench[:] = (
+                (fx, fy, fz),
+                (-(t0 * r0 + t1 * r1 + t2 * r2), -(t0 * r3 + t1 * r4 + t2 * r5),
+                 -(t0 * r6 + t1 * r7 + t2 * r8)),
+            )
+        # The sensor also feels the end-effector's own inertia; add back m_ee times the axis
+        # acceleration commanded last tick (noise-free, unlike a differentiated measurement).
+        # The reading is that of the previous physics step, driven by last tick's command.
+        acc_prev = self.controller.out.acc_axis_m_s2
+        ax, ay, az = self._axis_xyz
+        self._prep_f_axis_n = (ax * fx + ay * fy + az * fz) + self._ee_mass_kg * acc_prev
+        guard = self._guard
+        if self._guard_dirty:
+            guard.fill(0.0)
+        # Without a crossed joint limit the guard is all zeros: the controller is given None
+        # instead, which skips adding them (x + 0.0 == x).
+        self._guard_dirty = self.safety.joint_guard_accel(q, qd, guard, t)
+        self.controller.prepare(q, qd, guard if self._guard_dirty else None)
+        self.sim.begin_step()  # after the wrist reading: it recomputes the kinematics
+        self._prepared = True
 
     def _admittance_step(self, f_axis_n: float) -> tuple[float, float]:
         """Seed 002 eq. (1), f = Λẍ + Ψẋ + Γx, integrated semi-implicitly over one period."""

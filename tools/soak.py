@@ -79,8 +79,10 @@ def run(clock: str, duration_s: float, folder: Path, sample_s: float) -> dict[st
         period = 1e-3
         if clock == "realtime":
             late = (wall - wall[0]) - np.arange(n) * period  # behind the ideal schedule [s]
-            first = late[w:2 * w] - late[w]  # drift-free: relative to the window's start
-            last = late[-w:] - late[-w]
+            # Each window relative to its own median: a constant offset of the schedule (the
+            # first tick's own lateness, a re-anchoring after an overrun) is not lateness.
+            first = late[w:2 * w] - np.median(late[w:2 * w])
+            last = late[-w:] - np.median(late[-w:])
             timing = {"lateness_p99_first_ms": 1e3 * float(np.percentile(first, 99)),
                       "lateness_p99_last_ms": 1e3 * float(np.percentile(last, 99))}
         else:

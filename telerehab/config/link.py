@@ -23,7 +23,7 @@ from telerehab.security import (
     session_access_control,
     verify_identity,
 )
-from telerehab.timing.clock import ClockMode
+from telerehab.timing.clock import ClockMode, check_wall_clock_steps
 
 _LOG = logging.getLogger(__name__)
 
@@ -46,6 +46,10 @@ class NetworkConfig:
         multicast_scouting: discover peers by UDP multicast; off, so only the endpoints count.
         zenoh_config_file: a Zenoh JSON5 file for anything else (TLS, ACL, ...); "" for none.
             The fields above override the same keys of the file.
+        low_latency: Zenoh's low-latency unicast transport (see
+            :class:`~telerehab.link.zenoh_transport.ZenohConfig`); both sides must set it.
+            It shortens every hop of the link, which a lockstep run across processes waits on
+            twice per tick pair.
     """
 
     mode: Literal["peer", "client"] = "peer"
@@ -53,6 +57,7 @@ class NetworkConfig:
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     zenoh_config_file: str = ""
+    low_latency: bool = False
 
     def zenoh(self) -> ZenohConfig:
         """The transport's configuration (validates the endpoints)."""
@@ -63,6 +68,7 @@ class NetworkConfig:
             multicast_scouting=self.multicast_scouting,
             config_file=self.zenoh_config_file or None,
             subscriber_channel="fifo",
+            low_latency=self.low_latency,
         )
 
     def __post_init__(self) -> None:
@@ -285,13 +291,19 @@ class ClockConfig:
         mode: ``"realtime"`` (the wall clock, absolute deadlines) or ``"lockstep"``
             (simulated time, deterministic, as fast as the machine allows).
         on_time_tolerance_s: real-time lateness still counted as on time [s].
+        wall_clock_steps_s: **test only** (``telerehab experiment faults``): ``[at_s, jump_s]``
+            jumps of this process's wall clock in session time (see
+            :class:`~telerehab.timing.clock.WallClock`); honoured by the slave only, so a
+            master config must leave it empty. Control never reads the wall clock.
     """
 
     mode: ClockMode = "realtime"
     on_time_tolerance_s: float = bounded(0.0005, ge=0.0, le=0.1)
+    wall_clock_steps_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         check_bounds(self)
+        check_wall_clock_steps(self.wall_clock_steps_s)
 
 
 def with_overrides(

@@ -294,6 +294,11 @@ class MasterConfig:
             )
         if self.operator == "replay" and not self.replay.path:
             raise ConfigError("replay.path = '': operator = 'replay' needs a recording file")
+        if self.clock.wall_clock_steps_s:
+            raise ConfigError(
+                f"clock.wall_clock_steps_s = {self.clock.wall_clock_steps_s!r}: the master "
+                "does not honour wall-clock jumps (a slave-only test hook); allowed: []"
+            )
 
 
 def master_config_from_mapping(

@@ -184,6 +184,12 @@ class ControllerConfig:
         tmkt_drift_gain_1_s: in TMKT the reference speed is the master's speed plus this gain
             times the position drift between the master's (re-anchored) position and the
             reference, so losses and limits do not leave a lasting offset [1/s]; 0 = off.
+        tmkt_resume_speed_m_s: in TMKT, when the *same* master stream comes back after a hold
+            (a link outage), the slave keeps the master's position mapping and the drift term
+            brings it back to the master at most this fast [m/s], so the master's motion during
+            the outage is not lost and the hold is released without a jump or a lunge; 0 =
+            re-anchor instead (the motion is dropped). A new stream (a restarted or another
+            master) is always re-anchored.
         tmkt_command_filter_hz: cut-off of the first-order low-pass on the master's velocity
             command in TMKT [Hz]. The reference acceleration is the derivative of the filtered
             command; differencing the raw command fed tick-to-tick steps back through F_e
@@ -202,6 +208,7 @@ class ControllerConfig:
     nullspace_frequency_hz: float = bounded(1.0, gt=0.0, le=20.0)
     tmkt_drift_gain_1_s: float = bounded(2.0, ge=0.0, le=50.0)
     tmkt_command_filter_hz: float = bounded(50.0, gt=0.0, le=500.0)
+    tmkt_resume_speed_m_s: float = bounded(0.03, ge=0.0, le=0.3)
 
     def __post_init__(self) -> None:
         check_bounds(self)

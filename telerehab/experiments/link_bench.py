@@ -16,10 +16,14 @@ CPU placement: the two-process lockstep run gives the slave's control thread a c
 and puts everything else (the master process and every Zenoh thread of both) on another one, as
 one deploys a control loop on a small machine (``lockstep_zenoh_cpus`` says what was applied;
 nothing is pinned with fewer than two usable cores or without ``os.sched_setaffinity``). Lockstep
-is the slave's compute plus the link's latency per tick, and unpinned the Zenoh threads preempt
-the slave's loop on its core (measured here: 4.2-5.1x unpinned, 6.2-6.7x pinned, the same run).
-Lockstep results do not depend on it. The real-time runs, the one-process run and the round
-trips are not pinned.
+is each side's compute plus the link's latency per tick, twice per pair of ticks: each side waits
+asleep in Zenoh's channel (no polling) and the slave does its next tick's kinematics while the
+master computes. The lockstep run uses Zenoh's low-latency transport (``link.network.low_latency``
+on both sides: the publishing thread writes the sample to the link itself). Measured on the
+two-core VM, same code, interleaved runs on a quiet host: this placement 4.8-5.3x, unpinned
+3.8-4.4x, each process on a core of its own (Zenoh threads with their side) 3.7-4.3x; without
+the low-latency transport 4.7-4.9x, 3.6-4.3x and 3.5-3.7x. Lockstep results do not depend on
+it. The real-time runs, the one-process run and the round trips are not pinned.
 """
 
 from __future__ import annotations
@@ -126,11 +130,16 @@ def _two_processes(
     session = f"bench-{clock}-{port}"
     slave_cfg = folder / "slave.toml"
     master_cfg = folder / "master.toml"
+    # Lockstep runs on Zenoh's low-latency transport, as one deploys a lockstep experiment
+    # across processes (see the module docstring); the real-time runs keep Zenoh's default.
+    low_latency = "low_latency = true\n" if clock == "lockstep" else ""
     slave_cfg.write_text(
         f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["{endpoint}"]\n'
+        + low_latency
     )
     master_cfg.write_text(
         f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{endpoint}"]\n'
+        + low_latency
     )
     out = folder / (name or clock)
     common = ["--clock", clock, "--out", str(out), *extra]

@@ -1,5 +1,6 @@
 """Seeded delay, jitter and loss for one direction of the link, in lockstep ticks or real time."""
 
+import bisect
 import heapq
 import math
 from dataclasses import dataclass
@@ -21,6 +22,10 @@ DELAY_MAX_S: Final = 10.0
 """Largest configurable fixed delay and jitter [s]."""
 DEFAULT_CAPACITY: Final = 65536
 """Default largest number of messages in flight per direction."""
+SCHEDULE_MAX_S: Final = 86400.0
+"""Latest session time a scheduled outage or delay step may name [s]."""
+MAX_SCHEDULE_ENTRIES: Final = 10_000
+"""Most outages, and most delay steps, one impairment may schedule."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +52,15 @@ class ImpairmentConfig:
         preserve_order: if True a message is never delivered before one sent earlier
             (delivery time = max(own, previous delivery)), like a TCP stream; if False jitter
             reorders messages, like UDP.
+        outages_s: ``(start_s, end_s)`` windows of *session time* during which every message
+            this side sends is lost (the link is cut in this direction), sorted and not
+            overlapping; for fault injection (``telerehab experiment faults``). Session time
+            is the sender's loop time since the first message from its peer arrived
+            (:meth:`Impairment.start_session`); before that no window applies.
+        delay_steps_s: ``(at_s, delay_s)`` steps of the fixed delay in session time: from
+            ``at_s`` on, ``delay_s`` replaces ``delay_s`` above (jitter still adds on top);
+            times strictly increasing, delays in [0, 10] s. The delay of the link changed at
+            run time, on a schedule.
     """
 
     delay_s: float = 0.0
@@ -59,6 +73,8 @@ class ImpairmentConfig:
     ge_loss_in_bad: float = 1.0
     ge_loss_in_good: float = 0.0
     preserve_order: bool = True
+    outages_s: tuple[tuple[float, float], ...] = ()
+    delay_steps_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -67,6 +83,7 @@ class ImpairmentConfig:
             ConfigError: naming the field, its value and the allowed range.
         """
         owner = type(self).__name__
+        self._check_schedules(owner)
         check_real(owner, "delay_s", self.delay_s, 0.0, DELAY_MAX_S)
         check_real(owner, "jitter_s", self.jitter_s, 0.0, DELAY_MAX_S)
         check_choice(owner, "jitter_distribution", self.jitter_distribution, JITTER_DISTRIBUTIONS)
@@ -80,6 +97,43 @@ class ImpairmentConfig:
         ):
             check_real(owner, name, getattr(self, name), 0.0, 1.0)
         check_bool(owner, "preserve_order", self.preserve_order)
+
+    def _check_schedules(self, owner: str) -> None:
+        """Outages sorted and disjoint, delay steps strictly increasing, values in range."""
+        for name in ("outages_s", "delay_steps_s"):
+            entries = getattr(self, name)
+            if type(entries) is not tuple or len(entries) > MAX_SCHEDULE_ENTRIES or not all(
+                type(e) is tuple and len(e) == 2 for e in entries
+            ):
+                raise ConfigError(
+                    f"{owner}.{name}={entries!r} is invalid; allowed: a tuple of at most "
+                    f"{MAX_SCHEDULE_ENTRIES} pairs (start_s, end_s) / (at_s, delay_s)"
+                )
+        previous_end = -math.inf
+        for i, (start, end) in enumerate(self.outages_s):
+            check_real(owner, f"outages_s[{i}][0]", start, 0.0, SCHEDULE_MAX_S)
+            check_real(owner, f"outages_s[{i}][1]", end, 0.0, SCHEDULE_MAX_S)
+            if not previous_end <= start < end:
+                raise ConfigError(
+                    f"{owner}.outages_s[{i}]=({start!r}, {end!r}) is invalid; allowed: start "
+                    f"< end, windows sorted and not overlapping (previous end {previous_end})"
+                )
+            previous_end = end
+        previous_at = -math.inf
+        for i, (at, delay) in enumerate(self.delay_steps_s):
+            check_real(owner, f"delay_steps_s[{i}][0]", at, 0.0, SCHEDULE_MAX_S)
+            check_real(owner, f"delay_steps_s[{i}][1]", delay, 0.0, DELAY_MAX_S)
+            if not at > previous_at:
+                raise ConfigError(
+                    f"{owner}.delay_steps_s[{i}] at {at!r} s is invalid; allowed: step times "
+                    f"strictly increasing (previous {previous_at})"
+                )
+            previous_at = at
+
+    @property
+    def scheduled(self) -> bool:
+        """Whether outages or delay steps are configured."""
+        return bool(self.outages_s or self.delay_steps_s)
 
     def stationary_loss_rate(self) -> float:
         """Long-run fraction of messages lost by the configured loss model.
@@ -114,6 +168,11 @@ class Impairment:
     The generator is split (``rng.spawn(2)``) into a loss stream and a delay stream, so the
     delays drawn do not depend on the loss settings; a delay is drawn for every message, lost
     or not. The same seed and the same calls give the same losses and delivery times.
+
+    Scheduled outages and delay steps (:attr:`ImpairmentConfig.outages_s`, ``delay_steps_s``)
+    run on session time, which starts at :meth:`start_session` (the ports call it when the
+    first message from the peer arrives); a message lost to an outage still takes its loss and
+    delay draws, so a schedule does not shift the random streams.
 
     Not thread-safe.
     """
@@ -153,12 +212,20 @@ class Impairment:
         self._heap: list[tuple[float, int, bytes]] = []
         # Without jitter every delay is the same and without loss nothing is drawn: skip the
         # draw calls (the random streams are the same either way).
-        self._fixed_delay = None if config.jitter_s > 0.0 else self._draw_delay()
+        self._scheduled = config.scheduled
+        fixed = config.jitter_s == 0.0 and not self._scheduled
+        self._fixed_delay = self._draw_delay(config.delay_s) if fixed else None
         self._lossless = config.loss == "none"
         self._preserve_order = config.preserve_order
         self._pushed = 0
         self._lost = 0
+        self._cut = 0
         self._overflowed = 0
+        self._session_origin: float | None = None
+        self._outage_starts = [start for start, _ in config.outages_s]
+        self._outage_ends = [end for _, end in config.outages_s]
+        self._step_times = [at for at, _ in config.delay_steps_s]
+        self._step_delays = [delay for _, delay in config.delay_steps_s]
 
     @property
     def config(self) -> ImpairmentConfig:
@@ -182,8 +249,35 @@ class Impairment:
 
     @property
     def lost(self) -> int:
-        """Messages lost by the loss model so far (overflows not included)."""
+        """Messages lost so far by the loss model and the scheduled outages (not overflows)."""
         return self._lost
+
+    @property
+    def cut(self) -> int:
+        """Of :attr:`lost`, the messages lost to scheduled outages."""
+        return self._cut
+
+    @property
+    def session_origin(self) -> float | None:
+        """The ``now`` (tick or [s]) at which session time started; None before."""
+        return self._session_origin
+
+    def start_session(self, now: float) -> None:
+        """Start session time at ``now`` (tick or monotonic [s]) if it has not started yet.
+
+        The schedules of the config (outages, delay steps) count from here. Idempotent: only
+        the first call counts.
+        """
+        if self._session_origin is None:
+            self._session_origin = now
+
+    def session_time_s(self, now: float) -> float | None:
+        """Session time at ``now`` [s]; None before :meth:`start_session`."""
+        origin = self._session_origin
+        if origin is None:
+            return None
+        elapsed = now - origin
+        return elapsed * self._tick_period_s if self._tick_period_s is not None else elapsed
 
     @property
     def overflowed(self) -> int:
@@ -206,7 +300,7 @@ class Impairment:
         """
         if len(self._heap) >= self._capacity:
             self._pushed += 1
-            self._draw_delay()
+            self._draw_delay(self._config.delay_s)
             self._draw_lost()
             self._overflowed += 1
             return False
@@ -231,9 +325,19 @@ class Impairment:
             The delivery time (tick or [s]), or None if the message is lost.
         """
         self._pushed += 1
-        delay = self._draw_delay() if self._fixed_delay is None else self._fixed_delay
-        if not self._lossless and self._draw_lost():
+        cut = False
+        if self._scheduled:
+            t_s = self.session_time_s(now)
+            delay = self._draw_delay(self._delay_at(t_s))
+            cut = t_s is not None and self._in_outage(t_s)
+        elif self._fixed_delay is None:
+            delay = self._draw_delay(self._config.delay_s)
+        else:
+            delay = self._fixed_delay
+        lost = not self._lossless and self._draw_lost()
+        if lost or cut:
             self._lost += 1
+            self._cut += cut
             return None
         due = now + delay
         if self._preserve_order and due < self._last_due:
@@ -252,7 +356,8 @@ class Impairment:
         config = self._config
         if config.jitter_s > 0.0 and config.jitter_distribution == "normal":
             return 1
-        low_s = max(config.delay_s - config.jitter_s, 0.0)
+        smallest_s = min([config.delay_s, *self._step_delays])
+        low_s = max(smallest_s - config.jitter_s, 0.0)
         # round() in _draw_delay rounds half to even; floor(x + 0.5) - 1 is a safe lower bound
         # for any rounding of values >= low_s.
         return max(1, math.floor(low_s / self._tick_period_s + 0.5) - 1)
@@ -272,10 +377,21 @@ class Impairment:
             due.append(heapq.heappop(heap)[2])
         return due
 
-    def _draw_delay(self) -> float:
-        """One delay: whole ticks >= 1 in lockstep, seconds >= 0 in real time."""
+    def _delay_at(self, t_s: float | None) -> float:
+        """The fixed delay in force at session time ``t_s`` [s] (None: not started)."""
+        if t_s is None or not self._step_times:
+            return self._config.delay_s
+        i = bisect.bisect_right(self._step_times, t_s)
+        return self._step_delays[i - 1] if i else self._config.delay_s
+
+    def _in_outage(self, t_s: float) -> bool:
+        """Whether session time ``t_s`` [s] falls in a scheduled outage ``[start, end)``."""
+        i = bisect.bisect_right(self._outage_starts, t_s)
+        return i > 0 and t_s < self._outage_ends[i - 1]
+
+    def _draw_delay(self, delay_s: float) -> float:
+        """One delay around ``delay_s`` [s]: whole ticks >= 1 in lockstep, [s] >= 0 in real time."""
         config = self._config
-        delay_s = config.delay_s
         if config.jitter_s > 0.0:
             if config.jitter_distribution == "uniform":
                 delay_s += float(self._delay_rng.uniform(-config.jitter_s, config.jitter_s))

@@ -16,6 +16,11 @@ wall clock never enters.
 
 A side that stops publishes a last frame with tick ``FINAL_TICK`` so that its peer never waits
 for it again.
+
+A side that must wait has nothing else to do: it sleeps in the transport until the frame comes
+(:meth:`Subscription.wait_next`; over Zenoh, in the subscriber's channel, woken by the sample)
+rather than polling, which on a small host takes the CPU that the peer and Zenoh's threads need
+to deliver that very frame.
 """
 
 from __future__ import annotations
@@ -103,6 +108,7 @@ class LockstepLink:
         self._schedule = impairment.schedule
         self._frames_sent = 0
         self._closed = False
+        self._timed_out = False
         self.wait_s = 0.0
         """Wall time spent waiting for the peer so far [s]."""
 
@@ -190,7 +196,8 @@ class LockstepLink:
         if self._closed:
             return
         self._closed = True
-        self.end(FINAL_TICK)
+        if not self._timed_out:  # after a timeout the transport may be closed (wait_next)
+            self.end(FINAL_TICK)
         self._subscription.close()
 
     def _wait_for(self, need: int) -> None:
@@ -199,13 +206,14 @@ class LockstepLink:
         while self._peer_done < need:
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
+                self._timed_out = True
                 raise LinkTimeoutError(
                     f"lockstep: no frame from the peer on {self._in_key!r} for "
                     f"{self._peer_timeout_s} s (waiting for its tick {need}, "
                     f"have {self._peer_done})"
                 )
             try:
-                payloads = self._subscription.wait(remaining)
+                payloads = self._subscription.wait_next(remaining)
             except LinkTimeoutError:
                 continue
             self._absorb(payloads)

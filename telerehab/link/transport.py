@@ -50,6 +50,26 @@ class Subscription(abc.ABC):
             LinkTimeoutError: if nothing arrived within ``timeout_s``.
         """
 
+    def wait_next(self, timeout_s: float) -> list[bytes]:
+        """Block until at least one payload is there, then take it or more (a loop's idle wait).
+
+        For a loop that has nothing else to do until the peer's next message (lockstep). A
+        transport may wait here with less latency than :meth:`wait` (e.g. asleep in the
+        backend's channel instead of polling), at the price that running out of ``timeout_s``
+        may leave it unusable (the peer is taken as gone); it may leave further payloads for
+        the next :meth:`drain`. The default is :meth:`wait`.
+
+        Args:
+            timeout_s: longest time to wait [s].
+
+        Returns:
+            The payloads, at least one.
+
+        Raises:
+            LinkTimeoutError: if nothing arrived within ``timeout_s``.
+        """
+        return self.wait(timeout_s)
+
     @abc.abstractmethod
     def close(self) -> None:
         """Stop receiving; idempotent."""
@@ -175,13 +195,9 @@ class InMemorySubscription(Subscription):
 
     def drain(self) -> list[bytes]:
         """See :meth:`Subscription.drain`."""
-        with self._lock:
-            queue = self._queue
-            if not queue:
-                return []
-            payloads = list(queue)
-            queue.clear()
-        return payloads
+        # Without the lock: the queue's append and popleft are atomic, and this is the only
+        # consumer; what a publisher appends meanwhile stays for the next call.
+        return _take_all(self._queue)
 
     def wait(self, timeout_s: float) -> list[bytes]:
         """See :meth:`Subscription.wait`."""
@@ -195,9 +211,7 @@ class InMemorySubscription(Subscription):
                 raise LinkTimeoutError(
                     f"nothing received on {self._key!r} within timeout_s={timeout_s}"
                 )
-            payloads = list(self._queue)
-            self._queue.clear()
-        return payloads
+        return _take_all(self._queue)
 
     def close(self) -> None:
         """See :meth:`Subscription.close`."""
@@ -206,13 +220,27 @@ class InMemorySubscription(Subscription):
             self._hub._detach(self._key, self)
 
     def _put(self, payload: bytes) -> None:
-        with self._lock:
-            queue = self._queue
-            if len(queue) == queue.maxlen:
-                self._overflowed += 1
-            queue.append(payload)
-            if self._waiting:
+        # The append is atomic; the lock is taken only to wake a waiter. A waiter counts
+        # itself under the lock before it checks the queue, so either it sees this payload or
+        # this sees it waiting.
+        queue = self._queue
+        if len(queue) == queue.maxlen:
+            self._overflowed += 1
+        queue.append(payload)
+        if self._waiting:
+            with self._ready:
                 self._ready.notify_all()
+
+
+def _take_all(queue: deque[bytes]) -> list[bytes]:
+    """Pop what ``queue`` holds now, oldest first (its only consumer; no lock needed)."""
+    n = len(queue)
+    if n == 0:
+        return []
+    pop = queue.popleft
+    if n == 1:
+        return [pop()]
+    return [pop() for _ in range(n)]
 
 
 class InMemoryTransport(Transport):

@@ -2,8 +2,11 @@
 
 import json
 import logging
+import math
 import re
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final, Literal
 
@@ -26,6 +29,8 @@ _LOG = logging.getLogger(__name__)
 
 WAIT_SPIN_S: Final = 0.002
 """How long :meth:`ZenohSubscription.wait` spins (yielding) before it polls with sleeps [s]."""
+WATCHDOG_PERIOD_S: Final = 0.05
+"""How often the watchdog of :meth:`ZenohSubscription.wait_next` checks its deadline [s]."""
 
 ZenohMode = Literal["peer", "client"]
 """``peer``: talks directly to the peers it connects to or that connect to it; ``client``:
@@ -62,6 +67,12 @@ class ZenohConfig:
         subscriber_channel: ``"ring"`` or ``"fifo"`` (see :data:`SubscriberChannel`).
         subscription_capacity: samples each subscriber's channel holds.
         express: publish without batching (lower latency at high rate, more packets).
+        low_latency: Zenoh's low-latency unicast transport (``transport/unicast/lowlatency``,
+            with ``qos`` off as it requires): a sample is written to the link by the
+            publishing thread instead of a transmit task, and read without QoS queues. Both
+            peers must ask for it, or they fall back to the usual transport. It has no QoS
+            priorities (this link uses none) and no fragmentation (the link's messages are a
+            few hundred bytes). Off: the file (or Zenoh's default) decides.
         security: mutual TLS and access control, or None (the link is as the file makes it).
             With it, every endpoint must be ``tls/...`` and multicast scouting off: a secure
             session never opens a plain link.
@@ -75,6 +86,7 @@ class ZenohConfig:
     subscriber_channel: SubscriberChannel = "ring"
     subscription_capacity: int = DEFAULT_SUBSCRIPTION_CAPACITY
     express: bool = True
+    low_latency: bool = False
     security: ZenohSecurity | None = None
 
     def __post_init__(self) -> None:
@@ -107,6 +119,7 @@ class ZenohConfig:
         check_choice(owner, "subscriber_channel", self.subscriber_channel, SUBSCRIBER_CHANNELS)
         check_int(owner, "subscription_capacity", self.subscription_capacity, 1, 10**7)
         check_bool(owner, "express", self.express)
+        check_bool(owner, "low_latency", self.low_latency)
         if self.security is not None:
             if not isinstance(self.security, ZenohSecurity):
                 raise ConfigError(
@@ -167,12 +180,17 @@ def build_zenoh_config(config: ZenohConfig) -> zenoh.Config:
             raise ConfigError(
                 f"ZenohConfig.config_file={config.config_file!r} cannot be loaded: {exc}"
             ) from exc
-    settings = (
+    settings: list[tuple[str, object]] = [
         ("mode", config.mode),
         ("listen/endpoints", list(config.listen_endpoints)),
         ("connect/endpoints", list(config.connect_endpoints)),
         ("scouting/multicast/enabled", config.multicast_scouting),
-    )
+    ]
+    if config.low_latency:
+        settings += [
+            ("transport/unicast/lowlatency", True),
+            ("transport/unicast/qos/enabled", False),
+        ]
     for key, value in settings:
         try:
             zenoh_config.insert_json5(key, json.dumps(value))
@@ -205,7 +223,11 @@ class ZenohSubscription(Subscription):
     """
 
     def __init__(
-        self, subscriber: "zenoh.Subscriber[zenoh.Handler[zenoh.Sample]]", key: str, capacity: int
+        self,
+        subscriber: "zenoh.Subscriber[zenoh.Handler[zenoh.Sample]]",
+        key: str,
+        capacity: int,
+        interrupt: Callable[[], None] | None = None,
     ) -> None:
         """Wrap a declared subscriber; use :meth:`ZenohTransport.subscribe` instead.
 
@@ -213,11 +235,17 @@ class ZenohSubscription(Subscription):
             subscriber: the declared Zenoh subscriber with a channel handler.
             key: its key expression.
             capacity: its channel's capacity (bounds one :meth:`drain`).
+            interrupt: what wakes a blocked receive (the transport's
+                :meth:`ZenohTransport.interrupt`); without it :meth:`wait_next` polls.
         """
         self._subscriber = subscriber
         self._key = key
         self._capacity = capacity
         self._closed = False
+        self._interrupt = interrupt
+        self._deadline_s = math.inf  # of the blocked wait_next (monotonic), inf when none
+        self._timed_out = False
+        self._watchdog: threading.Thread | None = None
 
     def drain(self) -> list[bytes]:
         """See :meth:`Subscription.drain`; takes at most ``capacity`` samples per call."""
@@ -252,6 +280,60 @@ class ZenohSubscription(Subscription):
             time.sleep(0)
         remaining = timeout_s - (time.monotonic() - start)
         return poll_until_deadline(self, max(remaining, 0.0), self._key)
+
+    def wait_next(self, timeout_s: float) -> list[bytes]:
+        """See :meth:`Subscription.wait_next`: asleep in Zenoh's channel, woken by the sample.
+
+        Blocks in the channel's receive, which takes no CPU from Zenoh's threads and wakes as
+        soon as the sample is queued (measured on a two-core host, polling first, even for a
+        few ms, gained nothing: it takes the CPU Zenoh and the peer need right then). A watchdog
+        thread (started on first use, checking every ``WATCHDOG_PERIOD_S``) ends a wait that
+        outlasts ``timeout_s`` by interrupting the transport: after a timeout it is closed.
+
+        Raises:
+            LinkTimeoutError: nothing arrived within ``timeout_s`` (the transport is closed).
+            TransportError: the transport was interrupted or closed otherwise.
+        """
+        if self._interrupt is None:
+            return self.wait(timeout_s)
+        check_real("Subscription.wait_next", "timeout_s", timeout_s, 0.0, 1e9)
+        if self._timed_out:
+            raise LinkTimeoutError(
+                f"nothing received on {self._key!r} before an earlier timeout "
+                "(the transport is closed)"
+            )
+        if self._closed:
+            raise TransportError(f"the subscription to {self._key!r} is closed")
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(
+                target=self._watch, name=f"wait-watchdog {self._key}", daemon=True
+            )
+            self._watchdog.start()
+        self._deadline_s = time.monotonic() + timeout_s
+        try:
+            sample = self._subscriber.recv()
+        except zenoh.ZError as exc:
+            if self._timed_out:
+                raise LinkTimeoutError(
+                    f"nothing received on {self._key!r} within timeout_s={timeout_s} "
+                    "(the transport is closed)"
+                ) from exc
+            raise TransportError(f"receiving on {self._key!r} stopped: {exc}") from exc
+        finally:
+            self._deadline_s = math.inf
+        # The one that woke it: a lockstep loop needs no more, and takes the rest at its next
+        # drain (each further try_recv here would cost a call on the loop's critical path).
+        return [sample.payload.to_bytes()]
+
+    def _watch(self) -> None:
+        """The watchdog of :meth:`wait_next`: interrupts the transport past the deadline."""
+        while not self._closed:
+            time.sleep(WATCHDOG_PERIOD_S)
+            if time.monotonic() > self._deadline_s and self._interrupt is not None:
+                self._timed_out = True
+                _LOG.warning("no sample on %s before the deadline: interrupting", self._key)
+                self._interrupt()
+                return
 
     def recv_blocking(self) -> bytes:
         """Block until one payload arrives and take it, sleeping in the channel (no polling).
@@ -370,7 +452,7 @@ class ZenohTransport(Transport):
             subscriber = self._session.declare_subscriber(key, handler)
         except zenoh.ZError as exc:
             raise TransportError(f"cannot declare a subscriber on {key!r}: {exc}") from exc
-        subscription = ZenohSubscription(subscriber, key, capacity)
+        subscription = ZenohSubscription(subscriber, key, capacity, self.interrupt)
         self._subscriptions.append(subscription)
         return subscription
 

@@ -115,6 +115,7 @@ class RehabSim:
     def reset(self) -> None:
         """Reset to the ``home`` keyframe: robot at the closed drawer's handle, at rest."""
         m, d = self.model, self.data
+        self._step_begun = False
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
         if self.has_drawer:
             d.eq_active[self.weld_id] = 1 if self.cfg.sim.drawer_attached else 0
@@ -135,6 +136,19 @@ class RehabSim:
         """The therapist's hand force on the end-effector handle, world frame, shape (3,) [N]."""
         self.hand_force_world_n[:] = force_world_n
 
+    def begin_step(self) -> None:
+        """Run the part of the next step that depends on the state only (MuJoCo's ``mj_step1``).
+
+        Positions and velocities: kinematics, collisions, constraints, the position and velocity
+        sensors. Inputs (torques, forces) may be set after it; :meth:`step` then finishes with
+        ``mj_step2``, which gives exactly what one ``mj_step`` gives. A loop can so do half the
+        physics before its next command arrives. Between the two, MuJoCo's data is half-updated
+        (the kinematics are the new state's, the force readings still the last step's): read
+        the wrist sensor before calling this.
+        """
+        mujoco.mj_step1(self.model, self.data)
+        self._step_begun = True
+
     def step(self) -> None:
         """Advance one timestep with the patient's spring force computed at the current state."""
         self._ee_xfrc_view[:] = self.hand_force_world_n
@@ -149,7 +163,11 @@ class RehabSim:
             f = self.patient_force_n
             ax, ay, az = self._axis_xyz
             self._drawer_xfrc_view[:] = (f * ax, f * ay, f * az)
-        mujoco.mj_step(self.model, self.data)
+        if self._step_begun:
+            self._step_begun = False
+            mujoco.mj_step2(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data)
 
     # ----------------------------------------------------------------------------- outputs
     @property

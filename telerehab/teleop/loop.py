@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -12,7 +13,12 @@ from telerehab.timing.clock import LoopClock, TimingStats
 
 
 class Side(Protocol):
-    """One side's per-tick logic (master or slave)."""
+    """One side's per-tick logic (master or slave).
+
+    A side may also have a ``prepare()`` method: the loop calls it right after the tick's
+    message went out, so that the next tick's input-independent work (the slave's kinematics)
+    runs while the peer computes, not on the path the peer waits on.
+    """
 
     def step(self, tick: int, now_s: float, received: list[bytes]) -> bytes:
         """Run one tick on what arrived; return the message to send."""
@@ -82,6 +88,9 @@ def run_loop(
         The result; the port is not closed (the caller owns it).
     """
     perf = time.perf_counter
+    # A side may do the next tick's input-independent work once this tick's message is out
+    # (the slave's kinematics), which takes it off the path the peer waits on.
+    prepare: Callable[[], None] | None = getattr(side, "prepare", None)
     wait_s = link_in_s = step_s = link_out_s = 0.0
     done = 0
     stopped = False
@@ -99,9 +108,11 @@ def run_loop(
         port.send(payload, tick, now_s)
         port.end(tick, now_s)
         t4 = perf()
+        if prepare is not None:
+            prepare()
         wait_s += t1 - t0
         link_in_s += t2 - t1
-        step_s += t3 - t2
+        step_s += t3 - t2 + perf() - t4
         link_out_s += t4 - t3
         done += 1
     return LoopResult(

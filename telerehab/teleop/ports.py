@@ -57,9 +57,17 @@ class RealtimePort(LinkPort):
         self.endpoint = endpoint
 
     def begin(self, tick: int, now_s: float) -> list[bytes]:
-        """See :meth:`LinkPort.begin`: releases delayed outgoing messages, drains incoming."""
-        self.endpoint.tick(now_s + _DUE_SLACK_S)
-        return self.endpoint.receive()
+        """See :meth:`LinkPort.begin`: releases delayed outgoing messages, drains incoming.
+
+        The first payload from the peer starts the outgoing impairment's session time (its
+        scheduled outages and delay steps count from there).
+        """
+        endpoint = self.endpoint
+        endpoint.tick(now_s + _DUE_SLACK_S)
+        received = endpoint.receive()
+        if received and endpoint.impairment.session_origin is None:
+            endpoint.impairment.start_session(now_s)
+        return received
 
     def send(self, payload: bytes, tick: int, now_s: float) -> None:
         """See :meth:`LinkPort.send`: a message without delay goes out in this call."""
@@ -90,8 +98,14 @@ class LockstepPort(LinkPort):
         self.link = link
 
     def begin(self, tick: int, now_s: float) -> list[bytes]:
-        """See :meth:`LinkPort.begin` (waits for the peer when it is behind)."""
-        return self.link.begin(tick)
+        """See :meth:`LinkPort.begin` (waits for the peer when it is behind).
+
+        The first payload due starts the outgoing impairment's session time, as in real time.
+        """
+        received = self.link.begin(tick)
+        if received and self.link.impairment.session_origin is None:
+            self.link.impairment.start_session(tick)
+        return received
 
     def send(self, payload: bytes, tick: int, now_s: float) -> None:
         """See :meth:`LinkPort.send`."""

@@ -16,6 +16,7 @@ from telerehab import __version__
 from telerehab.config.link import LinkConfig, zenoh_config_for
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
+from telerehab.data import Dataset
 from telerehab.link.endpoint import Role
 from telerehab.link.receiver import LinkStats
 from telerehab.link.zenoh_transport import ZenohTransport
@@ -23,6 +24,7 @@ from telerehab.teleop.loop import LoopResult, run_loop
 from telerehab.teleop.master_side import MasterSide
 from telerehab.teleop.ports import LinkPort, LockstepPort, RealtimePort
 from telerehab.teleop.session import build_operator, make_port
+from telerehab.teleop.session_recorder import RecordingSlave, SessionRecorder
 from telerehab.teleop.slave_side import SlaveSide
 from telerehab.timing.clock import ClockMode, make_clock, prepare_realtime_thread
 from telerehab.viz.spec import SinkSpec
@@ -64,6 +66,10 @@ class ProcessReport:
         link: the receiver's statistics.
         sent_lost: messages the outgoing impairment dropped.
         holds: times the slave went to safe hold after being engaged (slave only).
+        recorded: ids of the episodes the slave finished in its ``--record`` dataset.
+        record_errors: recording errors (the control loop went on), one line each.
+        record_repairs: what opening the ``--record`` dataset recovered (a killed slave's
+            episode), one line each.
     """
 
     role: Role
@@ -73,6 +79,9 @@ class ProcessReport:
     link: LinkStats
     sent_lost: int
     holds: int
+    recorded: tuple[str, ...] = ()
+    record_errors: tuple[str, ...] = ()
+    record_repairs: tuple[str, ...] = ()
 
     def lines(self) -> list[str]:
         """The end-of-run statistics, as printed."""
@@ -94,7 +103,18 @@ class ProcessReport:
             f"p50 {wall.p50_ms:.3f} p99 {wall.p99_ms:.3f} max {wall.max_ms:.3f} ms over "
             f"{wall.samples} messages"
             + (f"; safe holds {self.holds}" if self.role == "slave" else ""),
-        ]
+        ] + (
+            [
+                f"{self.role} {self.session_id}: recorded episodes "
+                f"{', '.join(self.recorded) or 'none'}"
+                + (f"; recording errors: {' | '.join(self.record_errors)}"
+                   if self.record_errors else "")
+                + (f"; repaired at start: {' | '.join(self.record_repairs)}"
+                   if self.record_repairs else "")
+            ]
+            if self.recorded or self.record_errors or self.record_repairs
+            else []
+        )
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-able dict of every figure."""
@@ -120,6 +140,9 @@ class ProcessReport:
                 "sent_lost": self.sent_lost,
             },
             "holds": self.holds,
+            "recorded_episodes": list(self.recorded),
+            "record_errors": list(self.record_errors),
+            "record_repairs": list(self.record_repairs),
             "software_version": __version__,
         }
 
@@ -165,6 +188,7 @@ def run_process(
     trial: int = 0,
     rerun: SinkSpec | None = None,
     rerun_bind: str = "127.0.0.1",
+    record_dir: Path | None = None,
 ) -> ProcessReport:
     """Run one side until its duration ends or ``stop`` is set; save its signals.
 
@@ -179,11 +203,15 @@ def run_process(
         duration_s: simulated duration [s]; None runs until stopped.
         out_dir: where to write ``<role>.npz`` and ``<role>_stats.json``; None writes nothing.
         stop: set to end the run cleanly.
-        participant: which simulated participant (master).
+        participant: which simulated participant (master; the slave writes it in the
+            episodes it records).
         trial: which trial (master).
         rerun: where to stream the side live (None or ``off``: nowhere); the Rerun work runs
             in a worker process fed by a relay thread, never on the control thread.
         rerun_bind: the address ``serve`` listens on.
+        record_dir: (slave) a dataset folder, created if missing and recovered if a killed
+            slave left an episode in it: every master's demonstration becomes an episode
+            (:class:`~telerehab.teleop.session_recorder.SessionRecorder`).
 
     Returns:
         The report (also logged).
@@ -214,6 +242,18 @@ def run_process(
     else:
         assert slave_cfg is not None
         side = SlaveSide(slave_cfg, realtime=realtime, capacity_ticks=capacity)
+    recorder: SessionRecorder | None = None
+    repairs: tuple[str, ...] = ()
+    loop_side: MasterSide | SlaveSide | RecordingSlave = side
+    if record_dir is not None and isinstance(side, SlaveSide):
+        assert slave_cfg is not None
+        dataset = Dataset.create(record_dir, exist_ok=True)  # recovers a killed slave's episode
+        repairs = dataset.repairs
+        for repair in repairs:
+            _LOG.warning("slave: dataset %s: %s", record_dir, repair)
+        recorder = SessionRecorder(dataset, slave_cfg, participant=participant)
+        loop_side = RecordingSlave(side, recorder)
+        _LOG.info("slave: recording every demonstration into %s", record_dir)
     live = None
     if rerun is not None and rerun.enabled:
         from telerehab.viz.live import LiveStream
@@ -232,13 +272,15 @@ def run_process(
             # Started after the tuning, the relay thread inherits the loop's priority: holding
             # the GIL, it must not be preempted by other work while the loop waits for it.
             live.attach(_live_source(side, master_cfg, slave_cfg, mode, port))
-        result = run_loop(side, port, clock, n_ticks, stop)
+        result = run_loop(loop_side, port, clock, n_ticks, stop)
     finally:
         if port is not None:
             port.close()
         transport.close()
         if live is not None:
             live.close()
+        if recorder is not None:
+            recorder.close()
     report = ProcessReport(
         role=role,
         session_id=cfg_link.session_id,
@@ -247,6 +289,9 @@ def run_process(
         link=side.stats(),
         sent_lost=port.lost,
         holds=side.holds if isinstance(side, SlaveSide) else 0,
+        recorded=tuple(i.episode_id for i in recorder.finished) if recorder else (),
+        record_errors=tuple(recorder.errors) if recorder else (),
+        record_repairs=repairs,
     )
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -214,6 +214,9 @@ def run_pair(
                 s_port.end(tick, now_s)
                 if on_tick is not None:
                     on_tick(tick, master, slave)
+                # The next tick's input-independent work, as run_loop does it (after the
+                # callback: it leaves the simulation half-way into its next step).
+                slave.prepare()
                 done += 1
         finally:
             m_port.close()

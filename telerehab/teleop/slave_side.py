@@ -23,6 +23,7 @@ from telerehab.link.receiver import LinkReceiver, LinkStats
 from telerehab.station import SlaveStation, StationState
 from telerehab.teleop.inbox import Inbox
 from telerehab.teleop.signals import SignalTable
+from telerehab.timing.clock import WallClock
 
 _LOG = logging.getLogger(__name__)
 
@@ -56,6 +57,7 @@ _HOLD: Final = int(CommandFlags.HOLD)
 _SAFE_HOLD: Final = int(FeedbackFlags.SAFE_HOLD)
 _LIMIT_ACTIVE: Final = int(FeedbackFlags.LIMIT_ACTIVE)
 _PASSIVITY: Final = int(FeedbackFlags.PASSIVITY)
+_RECORDING: Final = int(FeedbackFlags.RECORDING)
 
 
 def _clip(value: float, limit: float) -> float:
@@ -96,6 +98,9 @@ class SlaveSide:
         self.drift_gain_1_s = cfg.controller.tmkt_drift_gain_1_s
         self._engaged = False
         self._offset_m = 0.0
+        self._anchor_epoch: int | None = None
+        self._resume_speed_m_s = cfg.controller.tmkt_resume_speed_m_s
+        self._catching_up = False
         self._seq = 0
         self.holds = 0
         """Times the slave entered safe hold after having been engaged."""
@@ -109,6 +114,13 @@ class SlaveSide:
         # The PC accounts the port power with the force low-passed as the master renders it,
         # so both ends of the channel see the same force signal (and its noise does not chatter).
         self._pc_alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.passivity.force_filter_hz * self.dt_s)
+        wall = WallClock(cfg.clock.wall_clock_steps_s)
+        self.wall_clock: WallClock | None = wall if wall.stepped else None
+        """The stepped wall clock of a fault test (``clock.wall_clock_steps_s``), else None."""
+        self.last_row: tuple[float, ...] = ()
+        """The row appended to :attr:`table` by the last tick (in :data:`SLAVE_COLUMNS` order)."""
+        self.recording = False
+        """Set by a recorder while it records an episode: the feedback's RECORDING flag."""
         self.station.hold(True)
 
     @property
@@ -119,6 +131,14 @@ class SlaveSide:
     def stats(self) -> LinkStats:
         """The command receiver's statistics."""
         return self.inbox.stats()
+
+    def prepare(self) -> None:
+        """Do the next tick's input-independent work now (:meth:`SlaveStation.prepare`).
+
+        A loop calls it after sending this tick's feedback, while the next command is on its
+        way; :meth:`step` does it itself when it was not called.
+        """
+        self.station.prepare()
 
     def step(self, tick: int, now_s: float, received: list[bytes]) -> bytes:
         """Run one tick.
@@ -131,7 +151,8 @@ class SlaveSide:
         Returns:
             The encoded feedback message of this tick.
         """
-        wall_ns = time.time_ns()
+        wall = self.wall_clock
+        wall_ns = time.time_ns() if wall is None else wall.now_ns(now_s)
         inbox = self.inbox
         cmd = inbox.take(received, tick, now_s, wall_ns)
         age_s = now_s - inbox.latest_time_s  # inbox.age_s(now_s), without the call
@@ -140,15 +161,30 @@ class SlaveSide:
         station = self.station
         if alive and wants and cmd is not None:
             if not self._engaged:
-                # (Re)engage without a jump: the master's position is taken relative to where the
-                # reference is now, whatever either side did while the link was down.
-                self._offset_m = station.s_ref_m - cmd.position_m
+                if cmd.epoch == self._anchor_epoch and self._resume_speed_m_s > 0.0:
+                    # The same master after an outage: keep its mapping; the drift term,
+                    # capped below, brings the slave back to it without a jump or a lunge.
+                    self._catching_up = True
+                else:
+                    # A new master: its position is taken relative to where the reference is
+                    # now, whatever either side did before (no jump).
+                    self._offset_m = station.s_ref_m - cmd.position_m
+                    self._anchor_epoch = cmd.epoch
                 self._engaged = True
                 station.hold(False)
                 self.hold_events.append((station.sim.time_s, "engaged"))
+                if wall is not None:
+                    wall.start_session(now_s)
                 _LOG.info("slave engaged at t=%.3f s (epoch %d)", station.sim.time_s, cmd.epoch)
             drift_m = cmd.position_m + self._offset_m - station.s_ref_m
             velocity_cmd = cmd.velocity_m_s + self.drift_gain_1_s * drift_m
+            if self._catching_up:
+                correction = self.drift_gain_1_s * drift_m
+                cap = self._resume_speed_m_s
+                if -cap < correction < cap:
+                    self._catching_up = False  # caught up: the plain drift term from here on
+                else:
+                    velocity_cmd = cmd.velocity_m_s + (cap if correction > 0.0 else -cap)
             if self._pc_on:
                 # The PC's velocity cut lets the slave fall behind; the drift term that brings
                 # it back is bounded so that, when energy returns, it does not lunge.
@@ -188,8 +224,10 @@ class SlaveSide:
             flags |= _LIMIT_ACTIVE
         if self._pc_on:
             flags |= _PASSIVITY
+        if self.recording:
+            flags |= _RECORDING
         self.table.append(
-            (
+            row := (
                 float(tick),
                 state.time_s,
                 wall_ns * 1e-9,
@@ -212,6 +250,7 @@ class SlaveSide:
                 self.passivity.dissipated_j,
             )
         )
+        self.last_row = row
         # Positional, in field order (keywords cost as much as the tuple itself).
         feedback = FeedbackMsg(
             SCHEMA_VERSION,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import bisect
 import ctypes
 import logging
 import math
@@ -245,6 +246,91 @@ class RealtimeClock(LoopClock):
         if index >= _LATENESS_BUCKETS:
             return self._max_late_s * 1e3
         return (index + 1) * self._bin_s * 1e3
+
+
+WALL_JUMP_MAX_S: Final = 86400.0
+"""Largest single wall-clock jump a test schedule may ask for [s]."""
+
+
+class WallClock:
+    """This process's wall clock [ns since the Unix epoch], with jumps on a schedule for tests.
+
+    Loops and watchdogs never read it: they run on the monotonic clock (:class:`LoopClock`);
+    the wall clock only stamps messages and recorded rows (``wall_ns``, ``wall_time_s``). A
+    schedule of jumps stands in for a host whose clock is stepped (NTP, an operator) during a
+    session: from session time ``at_s`` on, the clock reads ``jump_s`` more than before
+    (jumps add up). Session time starts at :meth:`start_session` (the slave calls it when it
+    first engages a master).
+
+    Args:
+        steps_s: ``(at_s, jump_s)`` pairs, ``at_s`` strictly increasing in [0, 86400] s,
+            ``|jump_s|`` <= 86400 s; empty: the system clock as is.
+
+    Raises:
+        ConfigError: a step is malformed or out of range.
+    """
+
+    def __init__(self, steps_s: tuple[tuple[float, float], ...] = ()) -> None:
+        check_wall_clock_steps(steps_s)
+        self._times_s = [at for at, _ in steps_s]
+        offsets_ns = []
+        total_s = 0.0
+        for _, jump_s in steps_s:
+            total_s += jump_s
+            offsets_ns.append(round(total_s * 1e9))
+        self._offsets_ns = offsets_ns
+        self._origin_s: float | None = None
+
+    @property
+    def stepped(self) -> bool:
+        """Whether jumps are scheduled."""
+        return bool(self._times_s)
+
+    def start_session(self, now_s: float) -> None:
+        """Start session time at the loop's ``now_s`` [s]; only the first call counts."""
+        if self._origin_s is None:
+            self._origin_s = now_s
+
+    def offset_ns(self, now_s: float) -> int:
+        """The scheduled offset at the loop's ``now_s`` [ns] (0 before the session starts)."""
+        if self._origin_s is None or not self._times_s:
+            return 0
+        i = bisect.bisect_right(self._times_s, now_s - self._origin_s)
+        return self._offsets_ns[i - 1] if i else 0
+
+    def now_ns(self, now_s: float) -> int:
+        """The wall clock [ns since the epoch] at the loop's ``now_s`` [s], jumps included."""
+        return time.time_ns() + self.offset_ns(now_s)
+
+
+def check_wall_clock_steps(steps_s: object) -> None:
+    """Check a wall-clock jump schedule (see :class:`WallClock`).
+
+    Raises:
+        ConfigError: naming the step, its value and what is allowed.
+    """
+    if type(steps_s) is not tuple or not all(
+        type(step) is tuple and len(step) == 2 for step in steps_s
+    ):
+        raise ConfigError(
+            f"wall_clock_steps_s = {steps_s!r}: allowed: a list of [at_s, jump_s] pairs"
+        )
+    previous_s = -math.inf
+    for i, (at_s, jump_s) in enumerate(steps_s):
+        for value, what in ((at_s, "at_s"), (jump_s, "jump_s")):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"wall_clock_steps_s[{i}] {what} = {value!r}: not a number")
+        if not (math.isfinite(at_s) and 0.0 <= at_s <= WALL_JUMP_MAX_S and at_s > previous_s):
+            raise ConfigError(
+                f"wall_clock_steps_s[{i}] at_s = {at_s!r}: allowed: in [0, {WALL_JUMP_MAX_S}] "
+                f"s and after the previous step ({previous_s})"
+            )
+        if not (math.isfinite(jump_s) and abs(jump_s) <= WALL_JUMP_MAX_S):
+            raise ConfigError(
+                f"wall_clock_steps_s[{i}] jump_s = {jump_s!r}: allowed: |jump| <= "
+                f"{WALL_JUMP_MAX_S} s"
+            )
+        previous_s = at_s
 
 
 def make_clock(mode: ClockMode, period_s: float, tolerance_s: float = 0.0005) -> LoopClock:

@@ -155,6 +155,58 @@ def test_recv_blocking_takes_payloads_in_order(endpoint: str) -> None:
         assert [subscription.recv_blocking() for _ in range(3)] == [b"one", b"two", b"three"]
 
 
+def test_wait_next_sleeps_until_a_payload_comes(endpoint: str) -> None:
+    with (
+        ZenohTransport(ZenohConfig("peer", (endpoint,), (), subscriber_channel="fifo")) as a,
+        ZenohTransport(ZenohConfig("peer", (), (endpoint,))) as b,
+    ):
+        subscription = a.subscribe(KEY)
+        b.advertise(KEY, "block")
+        b.wait_matched(KEY, timeout_s=5.0)
+        later = threading.Timer(0.05, b.publish, (KEY, b"late"))
+        later.start()
+        assert subscription.wait_next(timeout_s=5.0) == [b"late"]
+        later.join()
+        for payload in (b"one", b"two"):
+            b.publish(KEY, payload)
+        got = subscription.wait_next(timeout_s=5.0)
+        got += collect(subscription, 2 - len(got), timeout_s=5.0)
+        assert got == [b"one", b"two"]
+
+
+def test_low_latency_transport_is_asked_for_and_carries_payloads(endpoint: str) -> None:
+    zenoh_config = build_zenoh_config(ZenohConfig("peer", (endpoint,), (), low_latency=True))
+    assert json.loads(zenoh_config.get_json("transport/unicast/lowlatency")) is True
+    assert json.loads(zenoh_config.get_json("transport/unicast/qos/enabled")) is False
+    with (
+        ZenohTransport(
+            ZenohConfig("peer", (endpoint,), (), subscriber_channel="fifo", low_latency=True)
+        ) as a,
+        ZenohTransport(ZenohConfig("peer", (), (endpoint,), low_latency=True)) as b,
+    ):
+        subscription = a.subscribe(KEY)
+        b.advertise(KEY, "block")
+        b.wait_matched(KEY, timeout_s=5.0)
+        b.publish(KEY, b"fast")
+        assert subscription.wait_next(timeout_s=5.0) == [b"fast"]
+
+
+def test_wait_next_times_out_by_closing_the_transport(endpoint: str) -> None:
+    transport = ZenohTransport(ZenohConfig("peer", (endpoint,), (), subscriber_channel="fifo"))
+    try:
+        subscription = transport.subscribe(KEY)
+        start = time.monotonic()
+        with pytest.raises(LinkTimeoutError, match="timeout_s=0.2"):
+            subscription.wait_next(timeout_s=0.2)
+        assert 0.2 <= time.monotonic() - start < 2.0
+        with pytest.raises(LinkTimeoutError, match="earlier timeout"):
+            subscription.wait_next(timeout_s=0.2)
+        with pytest.raises(TransportError, match="session closed"):
+            transport.publish(KEY, b"x")
+    finally:
+        transport.close()
+
+
 def test_interrupt_wakes_a_blocked_recv_and_stops_publishing(endpoint: str) -> None:
     transport = ZenohTransport(ZenohConfig("peer", (endpoint,), (), subscriber_channel="fifo"))
     try:
