@@ -1,6 +1,6 @@
-"""A configuration written back as TOML: what an experiment hands to the processes it starts.
+"""A configuration written back: as TOML (for the processes an experiment starts) or as JSON.
 
-The output loads back (``load_slave_config`` / ``load_master_config``) into an equal config:
+The TOML output loads back (``load_slave_config`` / ``load_master_config``) into an equal config:
 every field is written, sections as tables in field order, tuples as arrays, ``None`` left out
 (the loaders' default for an optional value).
 """
@@ -14,7 +14,7 @@ from typing import Any
 
 from telerehab.errors import ConfigError
 
-__all__ = ["to_toml"]
+__all__ = ["config_json", "to_toml"]
 
 
 def to_toml(cfg: Any) -> str:
@@ -62,3 +62,21 @@ def _value(value: Any, path: tuple[str, ...]) -> str:
     if isinstance(value, tuple | list):
         return "[" + ", ".join(_value(v, path) for v in value) + "]"
     raise ConfigError(f"{'.'.join(path)}: a {type(value).__name__} cannot be written to TOML")
+
+
+def config_json(value: Any) -> Any:
+    """A config (or a part of one) as plain JSON values (an episode's metadata).
+
+    Sections become objects, tuples lists, non-finite floats and anything else strings.
+    """
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
+    if isinstance(value, dict):
+        return {str(k): config_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [config_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, str | int | float | bool) or value is None:
+        return value
+    return str(value)

@@ -17,6 +17,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from telerehab.config.dump import config_json
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import PatientConfig, SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
@@ -259,22 +260,10 @@ def link_profile(master_cfg: MasterConfig, slave_cfg: SlaveConfig) -> dict[str, 
 
 def session_config(master_cfg: MasterConfig, slave_cfg: SlaveConfig) -> dict[str, Any]:
     """The full configuration of a session as a JSON object (for the episodes' metadata)."""
-    out: dict[str, Any] = _jsonable(
+    out: dict[str, Any] = config_json(
         {"master": dataclasses.asdict(master_cfg), "slave": dataclasses.asdict(slave_cfg)}
     )
     return out
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(value)
 
 
 def run_tmkt_trial_processes(

@@ -8,8 +8,9 @@ import math
 import queue
 import threading
 from dataclasses import dataclass, field
-from typing import Any, Final, Literal
+from typing import Final, Literal
 
+from telerehab.config.dump import config_json
 from telerehab.config.slave import SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
 from telerehab.data.recorder import EpisodeRecorder
@@ -45,19 +46,6 @@ class _Episode:
 
 
 _Job = tuple[Literal["begin", "finish"], _Episode]
-
-
-def _jsonable(value: Any) -> Any:
-    """A config value as plain JSON (tuples as lists, non-finite floats as strings)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(value)
 
 
 class SessionRecorder:
@@ -101,7 +89,7 @@ class SessionRecorder:
         self.idle_end_s = idle_end_s
         self.participant = participant
         self._cfg = cfg
-        self._config_json = {"slave": _jsonable(dataclasses.asdict(cfg))}
+        self._config_json = {"slave": config_json(dataclasses.asdict(cfg))}
         self._max_pending = max_pending_rows
         trials = [
             info.meta.trial
@@ -179,7 +167,7 @@ class SessionRecorder:
             control_period_s=cfg.sim.timestep_s,
             seed=cfg.seed,
             link_profile={
-                "feedback": _jsonable(dataclasses.asdict(cfg.link.impairment)),
+                "feedback": config_json(dataclasses.asdict(cfg.link.impairment)),
                 "command": "set on the master (not known to the slave)",
                 "command_epoch": epoch,
             },
