@@ -60,7 +60,10 @@ class SignalTable:
         Plain ``numpy.load(path)`` reads it: every column is an array named after it and
         ``meta_json`` holds the metadata.
         """
-        arrays = {name: self.column(name).copy() for name in self.columns}
+        # The column views themselves (numpy writes a strided array in chunks): a copy would
+        # double the table's memory at the end of a long session (measured: +288 MB, +70 %,
+        # at the end of a 30-minute lockstep run, which the soak had taken for a leak).
+        arrays = {name: self.column(name) for name in self.columns}
         arrays["meta_json"] = np.array(json.dumps(meta, sort_keys=True))
         tmp = path.with_suffix(".tmp.npz")
         np.savez(tmp, **arrays)  # type: ignore[arg-type]
