@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import socket
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from telerehab.experiments.modality import demonstrations_of
 from telerehab.experiments.report_json import json_ready, write_report
 from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
+from telerehab.link.zenoh_transport import free_loopback_port
 from telerehab.teleop.session import build_operator, build_therapist, run_pair
 from telerehab.teleop.slave_side import SLAVE_COLUMNS
 from telerehab.timing.clock import ClockMode
@@ -382,9 +382,7 @@ def _process_configs(
 ) -> tuple[Path, Path]:
     """The two processes' TOML files of one sweep point: its configs, on a free loopback port."""
     folder.mkdir(parents=True, exist_ok=True)
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     session = "sweep-" + name.replace(".", "p")
     files = []
     for role, side in (("master", mcfg), ("slave", scfg)):

@@ -31,7 +31,6 @@ import logging
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -51,7 +50,7 @@ from telerehab.experiments.report_json import write_report
 from telerehab.link.codec import decode_feedback
 from telerehab.link.keys import feedback_key
 from telerehab.link.messages import FeedbackFlags, FeedbackMsg, MessageRejectedError
-from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport
+from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport, free_loopback_port
 from telerehab.teleop.slave_side import SLAVE_COLUMNS
 
 _LOG = logging.getLogger(__name__)
@@ -174,13 +173,6 @@ class FaultsConfig:
 
 class FaultRunError(TelerehabError, RuntimeError):
     """A fault's session could not be run (a process did not start, an event never came)."""
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
 
 
 def _toml(tables: dict[str, dict[str, Any]]) -> str:
@@ -345,7 +337,7 @@ class _LiveSession:
         self.work = work
         self.cfg = cfg
         self.session_id = f"faults-{fault.replace('_', '-')}-{cfg.seed}"
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        self.endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
         self.dataset = work / "dataset"
         self.children: list[_Child] = []
         self.runs: dict[str, Path] = {}

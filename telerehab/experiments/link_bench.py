@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -45,16 +44,9 @@ from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.errors import TelerehabError
 from telerehab.experiments.link_rtt import run_rtt_bench
+from telerehab.link.zenoh_transport import free_loopback_port
 from telerehab.station import SlaveStation
 from telerehab.teleop.session import build_operator, run_pair
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
-
 
 _PIN_PERIOD_S: Final = 0.05
 """How often the CPU placement is reapplied to the sides' threads (new ones included) [s]."""
@@ -125,7 +117,7 @@ def _two_processes(
     run's output folder (default: the clock); ``isolate_slave_loop`` = (loop core, other core)
     pins the slave's control thread alone on the first (see the module docstring).
     """
-    port = _free_port()
+    port = free_loopback_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     session = f"bench-{clock}-{port}"
     slave_cfg = folder / "slave.toml"

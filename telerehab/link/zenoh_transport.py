@@ -4,6 +4,7 @@ import json
 import logging
 import math
 import re
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -506,3 +507,11 @@ class ZenohTransport(Transport):
     def _check_open(self) -> None:
         if self._closed:
             raise TransportError("ZenohTransport is closed")
+
+
+def free_loopback_port() -> int:
+    """A TCP port free on 127.0.0.1 now, for a loopback endpoint ``tcp/127.0.0.1:<port>``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port

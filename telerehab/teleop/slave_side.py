@@ -100,6 +100,7 @@ class SlaveSide:
         self._offset_m = 0.0
         self._anchor_epoch: int | None = None
         self._resume_speed_m_s = cfg.controller.tmkt_resume_speed_m_s
+        self._max_drift_m_s = cfg.passivity.max_drift_speed_m_s
         self._catching_up = False
         self._seq = 0
         self.holds = 0
@@ -176,22 +177,19 @@ class SlaveSide:
                 if wall is not None:
                     wall.start_session(now_s)
                 _LOG.info("slave engaged at t=%.3f s (epoch %d)", station.sim.time_s, cmd.epoch)
-            drift_m = cmd.position_m + self._offset_m - station.s_ref_m
-            velocity_cmd = cmd.velocity_m_s + self.drift_gain_1_s * drift_m
+            # The drift term, bounded while catching up after an outage and always with TDPA
+            # on (the PC's velocity cut lets the slave fall behind; when energy returns it
+            # must not lunge); the TDPA bound takes precedence.
+            correction = self.drift_gain_1_s * (cmd.position_m + self._offset_m - station.s_ref_m)
+            cap = math.inf
             if self._catching_up:
-                correction = self.drift_gain_1_s * drift_m
                 cap = self._resume_speed_m_s
                 if -cap < correction < cap:
                     self._catching_up = False  # caught up: the plain drift term from here on
-                else:
-                    velocity_cmd = cmd.velocity_m_s + (cap if correction > 0.0 else -cap)
+                    cap = math.inf
             if self._pc_on:
-                # The PC's velocity cut lets the slave fall behind; the drift term that brings
-                # it back is bounded so that, when energy returns, it does not lunge.
-                correction = self.drift_gain_1_s * drift_m
-                limit = self.cfg.passivity.max_drift_speed_m_s
-                correction = limit if correction > limit else max(correction, -limit)
-                velocity_cmd = cmd.velocity_m_s + correction
+                cap = self._max_drift_m_s
+            velocity_cmd = cmd.velocity_m_s + min(max(correction, -cap), cap)
             # The port is observed in both modes (the energies are in the report, and the sweep's
             # stability rule uses them); the PC acts only with TDPA on. F_s opposes positive
             # motion: minus the last measured force on the grip.
