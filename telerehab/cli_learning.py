@@ -225,6 +225,7 @@ def _floats(text: str, what: str) -> tuple[float, ...]:
 def run_sweep(args: argparse.Namespace) -> int:
     """Run the delay sweep with a progress bar; print the verdicts and where the results are."""
     from telerehab.experiments.delay_sweep import SweepConfig, run_delay_sweep
+    from telerehab.experiments.parallel import usable_cpus
 
     mcfg, scfg = _configs(args)
     modes = tuple(m.strip() for m in args.passivity.split(",") if m.strip())
@@ -240,14 +241,20 @@ def run_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rrd = out / "recording.rrd"
     spec = args.rerun if args.rerun != "save" else f"save={rrd}"
-    steps = 3 * len(cfg.delays_ms) * len(cfg.passivity)
+    steps = len(cfg.delays_ms) * len(cfg.passivity)
+    jobs = (1 if cfg.clock == "realtime" else usable_cpus()) if args.jobs is None else args.jobs
     t0 = time.perf_counter()
     with (
         _sink(spec, f"delay-sweep-{args.seed}") as sink,
         _progress_bar(steps, "delay sweep", not args.quiet) as bar,
     ):
-        report = run_delay_sweep(out, cfg, mcfg, scfg, sink=sink, progress=_stepper(bar))
-    print(f"{len(report['rows'])} points in {time.perf_counter() - t0:.0f} s")
+        report = run_delay_sweep(
+            out, cfg, mcfg, scfg, sink=sink, progress=_stepper(bar), jobs=jobs
+        )
+    print(
+        f"{len(report['rows'])} points in {time.perf_counter() - t0:.0f} s "
+        f"({jobs} at a time)"
+    )
     for mode, delay in report["smallest_unstable_delay_ms"].items():
         verdict = "stable at every delay" if delay is None else f"first unstable at {delay:g} ms"
         print(f"passivity {mode}: {verdict}")
@@ -435,6 +442,13 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
         default="lockstep",
         help="lockstep: one process, simulated time (default); realtime: every trial as two "
         "processes over Zenoh on loopback at 1 kHz",
+    )
+    sweep.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="points run at once in worker processes (lockstep only; default: the CPUs this "
+        "process may use; realtime: 1). The report does not depend on it",
     )
     _add_common(sweep)
     sweep.set_defaults(func=_cmd_experiment)

@@ -30,6 +30,7 @@ from telerehab.experiments.demonstrations import (
 )
 from telerehab.experiments.imitation import run_imitation
 from telerehab.experiments.modality import demonstrations_of
+from telerehab.experiments.parallel import check_jobs, run_units
 from telerehab.experiments.report_json import json_ready, write_report
 from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
@@ -255,71 +256,64 @@ def run_delay_sweep(
     *,
     progress: Callable[[str], None] | None = None,
     sink: Sink | None = None,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Run every delay × passivity point; write the report, figures and datasets into ``out``.
 
+    Args:
+        out: the run folder.
+        cfg: what to sweep.
+        master: the master's base config.
+        slave: the slave's base config.
+        progress: called with a short line as each point finishes.
+        sink: where the contact trials are logged (Rerun), or None.
+        jobs: points run at once, each in a worker process (lockstep only: real-time trials
+            must not share the CPU). The report is the same for any value.
+
     Returns:
         ``report.json``'s content (no wall-clock values: a seed repeats it).
+
+    Raises:
+        ConfigError: ``jobs`` is not a whole number ≥ 1, or > 1 with the real-time clock.
     """
+    check_jobs(jobs)
+    if jobs > 1 and cfg.clock == "realtime":
+        raise ConfigError(
+            f"jobs = {jobs}: the real-time sweep runs one point at a time (its trials are "
+            "processes on the wall clock and would miss their deadlines sharing the CPU); "
+            "use jobs = 1"
+        )
     note = progress or (lambda _m: None)
     for sub in ("datasets", "models", "contact", "figures"):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, Any]] = []
-    examples: dict[str, Columns] = {}
+    units = [
+        _SweepPoint(out, cfg, master, slave, delay, mode)
+        for delay in cfg.delays_ms
+        for mode in cfg.passivity
+    ]
+
+    def done(index: int, result: tuple[dict[str, Any], Columns]) -> None:
+        row = result[0]
+        point = units[index]
+        verdict = "stable" if row["stable"] else "unstable"
+        note(f"{point.name}: {verdict}")
+
+    results = run_units(_sweep_point, units, jobs, done)
+    rows = [row for row, _run in results]
+    examples: dict[str, Columns] = {
+        point.mode: run
+        for point, (_row, run) in zip(units, results, strict=True)
+        if point.delay_ms == max(cfg.delays_ms)
+    }
+    if sink is not None:
+        for point, (_row, run) in zip(units, results, strict=True):
+            sink.log_signals(
+                f"sweep/{point.name}/contact",
+                {c: run[f"slave_{c}"] for c in ("s_m", "force_n", "drawer_m")},
+                time_s=run["slave_time_s"],
+                tick=run["slave_tick"],
+            )
     limit = slave.safety.max_force_n
-    learn_cfg = LearnConfig(seed=cfg.seed)
-    realtime = cfg.clock == "realtime"
-    for delay in cfg.delays_ms:
-        for mode in cfg.passivity:
-            name = f"d{delay:g}ms_{mode}"
-            mcfg, scfg = link_configs(master, slave, delay, cfg, mode)
-            dataset = Dataset.create(out / "datasets" / name)
-            plan = SessionPlan(
-                participants=(cfg.participant,),
-                trials=cfg.trials,
-                modalities=("tmkt",),
-                trial_duration_s=cfg.trial_duration_s + 2e-3 * delay,
-            )
-            if realtime:
-                files = _process_configs(out / "configs" / name, name, mcfg, tmkt_config(scfg))
-                infos = record_session(
-                    dataset, mcfg, scfg, plan, processes=True,
-                    master_config=str(files[0]), slave_config=str(files[1]),
-                )
-            else:
-                infos = record_session(dataset, mcfg, scfg, plan)
-            note(f"{name}: demonstrations")
-            row: dict[str, Any] = {
-                "delay_ms": delay,
-                "passivity": mode,
-                "jitter_ms": delay * cfg.jitter_pct / 100.0,
-                "loss_pct": cfg.loss_pct,
-            }
-            row.update(demo_metrics(dataset, infos, mcfg.reflection.force_scale))
-            run = (
-                _contact_trial_processes(out / "configs" / name, name, mcfg, scfg, cfg)
-                if realtime
-                else _contact_trial(mcfg, scfg, cfg)
-            )
-            contact = contact_metrics(run, scfg.sim.timestep_s, limit)
-            if delay == max(cfg.delays_ms):
-                examples[mode] = run
-            np.savez(out / "contact" / f"{name}.npz", **run)  # type: ignore[arg-type]
-            note(f"{name}: stiff contact")
-            row.update({f"contact_{k}": v for k, v in contact.items()})
-            row["peak_force_n"] = max(row["demo_peak_force_n"], contact["peak_force_n"])
-            row["energy_dissipated_j"] = row["demo_dissipated_j"] + contact["dissipated_j"]
-            row["stable"] = bool(contact["stable"] and row["demo_peak_force_n"] < limit)
-            row.update(_learn_and_imitate(out, name, dataset, infos, learn_cfg, scfg, cfg))
-            note(f"{name}: imitation")
-            rows.append(row)
-            if sink is not None:
-                sink.log_signals(
-                    f"sweep/{name}/contact",
-                    {c: run[f"slave_{c}"] for c in ("s_m", "force_n", "drawer_m")},
-                    time_s=run["slave_time_s"],
-                    tick=run["slave_tick"],
-                )
     report = {
         "experiment": "delay-sweep",
         "clock": cfg.clock,
@@ -345,6 +339,73 @@ def run_delay_sweep(
     report = json_ready(report)
     _figures(out / "figures", rows, cfg, examples)
     return write_report(out, report, report_markdown(report))
+
+
+@dataclass(frozen=True, slots=True)
+class _SweepPoint:
+    """One point of the sweep: everything its worker needs (picklable)."""
+
+    out: Path
+    cfg: SweepConfig
+    master: MasterConfig
+    slave: SlaveConfig
+    delay_ms: float
+    mode: PassivityMode
+
+    @property
+    def name(self) -> str:
+        """The point's folder and file name, e.g. ``d50ms_tdpa``."""
+        return f"d{self.delay_ms:g}ms_{self.mode}"
+
+
+def _sweep_point(point: _SweepPoint) -> tuple[dict[str, Any], Columns]:
+    """Demonstrations, the stiff contact, learning and imitation at one delay and setting.
+
+    Depends on the point alone (its seeds come from the configs), so that the sweep gives the
+    same rows whether the points run in turn or in worker processes.
+
+    Returns:
+        (the report row, the stiff-contact trial's columns).
+    """
+    out, cfg, delay, mode, name = point.out, point.cfg, point.delay_ms, point.mode, point.name
+    mcfg, scfg = link_configs(point.master, point.slave, delay, cfg, mode)
+    limit = point.slave.safety.max_force_n
+    dataset = Dataset.create(out / "datasets" / name)
+    plan = SessionPlan(
+        participants=(cfg.participant,),
+        trials=cfg.trials,
+        modalities=("tmkt",),
+        trial_duration_s=cfg.trial_duration_s + 2e-3 * delay,
+    )
+    realtime = cfg.clock == "realtime"
+    if realtime:
+        files = _process_configs(out / "configs" / name, name, mcfg, tmkt_config(scfg))
+        infos = record_session(
+            dataset, mcfg, scfg, plan, processes=True,
+            master_config=str(files[0]), slave_config=str(files[1]),
+        )
+    else:
+        infos = record_session(dataset, mcfg, scfg, plan)
+    row: dict[str, Any] = {
+        "delay_ms": delay,
+        "passivity": mode,
+        "jitter_ms": delay * cfg.jitter_pct / 100.0,
+        "loss_pct": cfg.loss_pct,
+    }
+    row.update(demo_metrics(dataset, infos, mcfg.reflection.force_scale))
+    run = (
+        _contact_trial_processes(out / "configs" / name, name, mcfg, scfg, cfg)
+        if realtime
+        else _contact_trial(mcfg, scfg, cfg)
+    )
+    contact = contact_metrics(run, scfg.sim.timestep_s, limit)
+    np.savez(out / "contact" / f"{name}.npz", **run)  # type: ignore[arg-type]
+    row.update({f"contact_{k}": v for k, v in contact.items()})
+    row["peak_force_n"] = max(row["demo_peak_force_n"], contact["peak_force_n"])
+    row["energy_dissipated_j"] = row["demo_dissipated_j"] + contact["dissipated_j"]
+    row["stable"] = bool(contact["stable"] and row["demo_peak_force_n"] < limit)
+    row.update(_learn_and_imitate(out, name, dataset, infos, LearnConfig(seed=cfg.seed), scfg, cfg))
+    return row, run
 
 
 def _smallest_unstable(rows: list[dict[str, Any]], mode: str) -> float | None:

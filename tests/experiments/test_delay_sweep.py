@@ -57,14 +57,27 @@ def test_without_delay_both_settings_are_stable(report: dict[str, Any]) -> None:
         assert row["stable"] and row["drawer_opened"], row
 
 
-def test_the_same_seed_gives_the_same_report(tmp_path: Path) -> None:
+def test_the_same_seed_gives_the_same_report_in_turn_and_in_worker_processes(
+    tmp_path: Path,
+) -> None:
     texts = []
-    for name in ("a", "b"):
-        assert main(["experiment", "delay-sweep", "--delays-ms", "20", "--passivity", "tdpa",
+    for name, jobs in (("a", "1"), ("b", "2")):
+        assert main(["experiment", "delay-sweep", "--delays-ms", "0,20", "--passivity", "tdpa",
                      "--trials", "1", "--out", str(tmp_path / name), "--quiet",
-                     "--rerun", "off"]) == 0
+                     "--rerun", "off", "--jobs", jobs]) == 0
         texts.append((tmp_path / name / "report.json").read_text())
     assert texts[0] == texts[1]
+    assert len(json.loads(texts[0])["rows"]) == 2
+
+
+def test_the_realtime_sweep_refuses_parallel_points(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["experiment", "delay-sweep", "--delays-ms", "50", "--clock", "realtime",
+                 "--jobs", "2", "--out", str(tmp_path / "rt"), "--quiet", "--rerun", "off"]) == 2
+    err = capsys.readouterr().err
+    assert "jobs = 2" in err and "one point at a time" in err
+    assert not (tmp_path / "rt" / "datasets").exists()
 
 
 @pytest.mark.integration
