@@ -8,8 +8,10 @@ per wall second of :func:`telerehab.teleop.session.run_pair` in lockstep, target
 and with parts of its numeric Python replaced by stand-ins that cost (almost) nothing:
 
 - ``prepare``: the controller's state-only half without its algebra (Pinocchio's kinematics
-  still run, as they would beside any compiled controller);
-- ``finish``: the controller's reference-dependent half and the torque;
+  still run, as they would beside any compiled controller; the task-space terms keep the
+  values of the first tick);
+- ``finish``: the controller's reference-dependent half and the torque (the first tick's
+  torque is applied throughout);
 - ``safety``: the reference limits, the torque saturation and the joint guard;
 - ``therapist``: the simulated therapist's hand force.
 
@@ -53,21 +55,28 @@ def _stub(parts: tuple[str, ...]) -> None:
     from telerehab.humans import therapist
 
     controller = tde_impedance.TDEImpedanceController
+    # The controller's halves run for real once per controller, so that the state the
+    # stand-ins then leave alone (the factorised J Jᵀ, the torque) is a valid one: a physics
+    # fed NaN or a falling robot would cost other than it does.
     if "prepare" in parts:
+        real_prepare, prepared = controller.prepare, set()
 
         def prepare(self: Any, q: Any, qd: Any, guard_accel: Any = None) -> None:
+            if id(self) not in prepared:
+                prepared.add(id(self))
+                real_prepare(self, q, qd, guard_accel)
+                return
             self.dyn.grip_state(q, qd)
-            self._s = self._sd = self._off_axis = self._rot_norm = 0.0
-            self._c_lin = self._c_rot = (0.0, 0.0, 0.0)
 
         _replace(controller, "prepare", prepare)
     if "finish" in parts:
+        real_finish, finished = controller.finish, set()
 
         def finish(self: Any, *args: Any, **kwargs: Any) -> Any:
-            out = self.out
-            out.s_m = out.sd_m_s = out.error_m = out.off_axis_error_m = 0.0
-            out.rotation_error_rad = 0.0
-            return out
+            if id(self) not in finished:
+                finished.add(id(self))
+                return real_finish(self, *args, **kwargs)
+            return self.out
 
         _replace(controller, "finish", finish)
         _replace(controller, "commit", lambda self, tau: None)
