@@ -97,6 +97,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
             processes=args.clock == "realtime",
             master_config=args.master_config,
             slave_config=args.slave_config,
+            jobs=_jobs(args, args.clock == "realtime"),
         )
     print(f"recorded {len(infos)} episodes into {out} ({len(skip)} were already there)")
     return 0
@@ -197,6 +198,7 @@ def run_modality(args: argparse.Namespace, participants: int, trials: int, out: 
             scfg,
             sink=sink,
             progress=_stepper(bar),
+            jobs=_jobs(args, False),
         )
     elapsed = time.perf_counter() - t0
     tt = report["t_test"]
@@ -225,7 +227,6 @@ def _floats(text: str, what: str) -> tuple[float, ...]:
 def run_sweep(args: argparse.Namespace) -> int:
     """Run the delay sweep with a progress bar; print the verdicts and where the results are."""
     from telerehab.experiments.delay_sweep import SweepConfig, run_delay_sweep
-    from telerehab.experiments.parallel import usable_cpus
 
     mcfg, scfg = _configs(args)
     modes = tuple(m.strip() for m in args.passivity.split(",") if m.strip())
@@ -242,7 +243,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     rrd = out / "recording.rrd"
     spec = args.rerun if args.rerun != "save" else f"save={rrd}"
     steps = len(cfg.delays_ms) * len(cfg.passivity)
-    jobs = (1 if cfg.clock == "realtime" else usable_cpus()) if args.jobs is None else args.jobs
+    jobs = _jobs(args, cfg.clock == "realtime")
     t0 = time.perf_counter()
     with (
         _sink(spec, f"delay-sweep-{args.seed}") as sink,
@@ -342,6 +343,25 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_jobs(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help=f"{what} run at once in worker processes (lockstep only; default: the CPUs this "
+        "process may use, 1 with the real-time clock). The results do not depend on it",
+    )
+
+
+def _jobs(args: argparse.Namespace, realtime: bool) -> int:
+    """``--jobs``, or its default: every usable CPU in lockstep, one on the wall clock."""
+    from telerehab.experiments.parallel import usable_cpus
+
+    if args.jobs is not None:
+        return int(args.jobs)
+    return 1 if realtime else usable_cpus()
+
+
 def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """``record``, ``learn``, ``imitate``, ``experiment modality`` and ``demo``."""
     demo = sub.add_parser(
@@ -357,6 +377,7 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
         help="save (recording.rrd in the run folder, default) | off | spawn | "
         "connect[=URL] | serve | save=PATH",
     )
+    _add_jobs(demo, "trials, then learning and imitation per participant and modality,")
     _add_common(demo)
     demo.set_defaults(func=_cmd_demo)
 
@@ -373,6 +394,7 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
         help="lockstep (default, one process) or realtime (TMKT over two processes)",
     )
     rec.add_argument("--seed", type=int, default=None, help="overrides the configs' seed")
+    _add_jobs(rec, "trials")
     _add_common(rec)
     rec.set_defaults(func=_cmd_record)
 
@@ -408,6 +430,7 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     mod.add_argument("--seed", type=int, default=0)
     mod.add_argument("--out", required=True, help="run folder")
     mod.add_argument("--rerun", default="save", help="as for `telerehab demo`")
+    _add_jobs(mod, "trials, then learning and imitation per participant and modality,")
     _add_common(mod)
     mod.set_defaults(func=_cmd_experiment)
     assist = exp_sub.add_parser(
@@ -443,13 +466,7 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
         help="lockstep: one process, simulated time (default); realtime: every trial as two "
         "processes over Zenoh on loopback at 1 kHz",
     )
-    sweep.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        help="points run at once in worker processes (lockstep only; default: the CPUs this "
-        "process may use; realtime: 1). The report does not depend on it",
-    )
+    _add_jobs(sweep, "points")
     _add_common(sweep)
     sweep.set_defaults(func=_cmd_experiment)
     faults = exp_sub.add_parser(

@@ -3,6 +3,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from telerehab.cli import main
@@ -22,15 +23,26 @@ def test_bench_slave_json_last_line_has_the_keys() -> None:
 
 
 @pytest.mark.slow
-def test_demo_writes_its_report_and_the_same_seed_gives_the_same_numbers(tmp_path: Path) -> None:
+def test_demo_gives_the_same_numbers_in_one_process_and_in_worker_processes(
+    tmp_path: Path,
+) -> None:
     texts = []
-    for run in ("a", "b"):
-        assert main(["demo", "--out", str(tmp_path / run), "--quiet", "--rerun", "off"]) == 0
+    for run, jobs in (("a", "1"), ("b", "2")):
+        assert main(["demo", "--out", str(tmp_path / run), "--quiet", "--rerun", "off",
+                     "--jobs", jobs]) == 0
         texts.append((tmp_path / run / "report.json").read_text())
     assert texts[0] == texts[1]
     report = json.loads(texts[0])
     assert report["participants"] == 2 and report["trials"] == 3 and report["all_reached"]
     assert (tmp_path / "a" / "report.md").read_text().startswith("# RMKT vs TMKT")
+    # The episodes carry the same ids and, but for the wall clock, the same signals.
+    for name in ("dataset/episodes/000001/signals.npz", "dataset/episodes/000012/signals.npz",
+                 "imitation/p2_tmkt.npz"):
+        a, b = np.load(tmp_path / "a" / name), np.load(tmp_path / "b" / name)
+        assert a.files == b.files
+        for key in a.files:
+            if not key.endswith("wall_time_s") and a[key].dtype.kind == "f":
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name}: {key}")
 
 
 def test_bad_config_exits_non_zero_with_one_line(tmp_path: Path,

@@ -429,6 +429,7 @@ class Dataset:
         time_column: str = "time_s",
         flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
         n_buffers: int = DEFAULT_N_BUFFERS,
+        episode_id: str | None = None,
     ) -> EpisodeRecorder:
         """Start recording an episode; its folder exists (status ``recording``) on return.
 
@@ -441,12 +442,16 @@ class Dataset:
             flush_interval_s: sim time per chunk handed to the disk writer [s]; a kill loses
                 fewer than ``n_buffers * flush_interval_s`` seconds (0.75 s by default).
             n_buffers: chunk buffers (>= 2).
+            episode_id: the id to record under (six or more digits, not yet in the dataset); None
+                takes the next free one. Processes recording into one dataset at once use it
+                to number their episodes in a planned order rather than in the order they start.
 
         Returns:
             The recorder (a context manager).
 
         Raises:
-            DatasetError: invalid columns or flush settings, or the folder cannot be written.
+            DatasetError: invalid columns or flush settings, an ``episode_id`` that is malformed
+                or taken, or the folder cannot be written.
         """
         unit_tuple = validate_columns(tuple(columns), units, time_column)
         if not (math.isfinite(flush_interval_s) and flush_interval_s > 0) or n_buffers < 2:
@@ -457,7 +462,7 @@ class Dataset:
         chunk_rows = max(1, math.floor(flush_interval_s / meta.control_period_s + 1e-6))
         try:
             with self._lock(exclusive=True):
-                eid = self._next_id()
+                eid = self._next_id() if episode_id is None else self._free_id(episode_id)
                 staging = self.episodes_dir / f".{eid}{STAGING_SUFFIX}"
                 staging.mkdir()
                 fd = os.open(staging / RAW_FILE, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND,
@@ -488,6 +493,21 @@ class Dataset:
             raise DatasetError(f"{self.episodes_dir}: cannot begin an episode: {exc}") from exc
         log.info("episode %s: recording %d columns in %s", eid, len(columns), folder)
         return EpisodeRecorder(folder, info, fd, self._commit, chunk_rows, n_buffers)
+
+    def next_episode_id(self) -> str:
+        """The id :meth:`begin_episode` would give an episode begun now."""
+        with self._lock(exclusive=False):
+            return self._next_id()
+
+    def _free_id(self, eid: str) -> str:
+        if type(eid) is not str or not is_episode_id(eid):
+            raise DatasetError(
+                f"episode_id = {eid!r}: expected six or more decimal digits, e.g. '000001'"
+            )
+        for taken in (self.episode_dir(eid), self.episodes_dir / f".{eid}{STAGING_SUFFIX}"):
+            if taken.exists():
+                raise DatasetError(f"episode_id = {eid!r}: {taken} exists already")
+        return eid
 
     def _next_id(self) -> str:
         numbers = [0]

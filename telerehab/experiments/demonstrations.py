@@ -23,6 +23,7 @@ from telerehab.config.slave import PatientConfig, SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
 from telerehab.data.recorder import EpisodeRecorder
 from telerehab.errors import ConfigError, TransportError
+from telerehab.experiments.parallel import check_jobs, run_units
 from telerehab.humans.operator import Operator, OperatorView
 from telerehab.humans.reference import ReferenceTrajectory
 from telerehab.humans.therapist import SimulatedTherapist
@@ -415,6 +416,7 @@ def record_trial(
     processes: bool = False,
     master_config: str | None = None,
     slave_config: str | None = None,
+    episode_id: str | None = None,
 ) -> EpisodeInfo:
     """Run one demonstration trial and record it as an episode of ``dataset``.
 
@@ -435,6 +437,7 @@ def record_trial(
             with ``master_config`` and ``slave_config``); RMKT has no link and runs here.
         master_config: the master's TOML path for ``processes``.
         slave_config: the slave's TOML path for ``processes``.
+        episode_id: the episode's id (see :meth:`Dataset.begin_episode`); None: the next.
 
     Returns:
         The finished episode's metadata.
@@ -452,7 +455,7 @@ def record_trial(
         config=session_config(master_cfg, slave_cfg),
     )
     rec: EpisodeRecorder
-    with dataset.begin_episode(meta, COLUMNS[modality]) as rec:
+    with dataset.begin_episode(meta, COLUMNS[modality], episode_id=episode_id) as rec:
         if modality == "rmkt":
             run_rmkt_trial(
                 slave_cfg, therapist, duration_s, rec.append_row, realtime=realtime,
@@ -491,6 +494,7 @@ def record_session(
     processes: bool = False,
     master_config: str | None = None,
     slave_config: str | None = None,
+    jobs: int = 1,
 ) -> list[EpisodeInfo]:
     """Record every trial of ``plan`` into ``dataset``, one episode each.
 
@@ -505,40 +509,78 @@ def record_session(
         processes: TMKT trials over two real-time processes (see :func:`record_trial`).
         master_config: the master's TOML path for ``processes``.
         slave_config: the slave's TOML path for ``processes``.
+        jobs: trials recorded at once, each in a worker process (lockstep only). Episode ids
+            follow the plan's order whatever finishes first, and every trial is seeded by its
+            participant and number, so the dataset's content is the same for any value.
 
     Returns:
-        The recorded episodes, in order.
+        The recorded episodes, in the plan's order.
+
+    Raises:
+        ConfigError: ``jobs`` is not a whole number ≥ 1, or > 1 on the wall clock.
     """
-    done = set(skip)
-    infos = []
-    for participant, modality, trial in plan.trial_keys():
-        if (participant, modality, trial) in done:
-            continue
-        info = record_trial(
-            dataset,
-            master_cfg,
-            slave_cfg,
-            participant,
-            modality,
-            trial,
-            plan.trial_duration_s,
-            realtime=realtime,
-            processes=processes,
-            master_config=master_config,
-            slave_config=slave_config,
+    check_jobs(jobs)
+    if jobs > 1 and (realtime or processes):
+        raise ConfigError(
+            f"jobs = {jobs}: real-time trials are recorded one at a time (sharing the CPU they "
+            "would miss their deadlines); use jobs = 1"
         )
-        infos.append(info)
+    done = set(skip)
+    keys = [key for key in plan.trial_keys() if key not in done]
+    first = int(dataset.next_episode_id())
+    units = [
+        _TrialUnit(
+            dataset.root, master_cfg, slave_cfg, participant, modality, trial,
+            plan.trial_duration_s, f"{first + i:06d}" if jobs > 1 else None,
+        )
+        for i, (participant, modality, trial) in enumerate(keys)
+    ]
+
+    def finished(index: int, info: EpisodeInfo) -> None:
+        unit = units[index]
         _LOG.info(
             "episode %s: participant %d %s trial %d (%d rows)",
-            info.episode_id,
-            participant,
-            modality,
-            trial,
-            info.rows,
+            info.episode_id, unit.participant, unit.modality, unit.trial, info.rows,
         )
         if progress is not None:
-            progress(f"P{participant} {modality.upper()} trial {trial + 1}")
-    return infos
+            progress(f"P{unit.participant} {unit.modality.upper()} trial {unit.trial + 1}")
+
+    if jobs == 1:  # here, on the dataset object given (and with its real-time options)
+        infos = []
+        for index, unit in enumerate(units):
+            info = record_trial(
+                dataset, master_cfg, slave_cfg, unit.participant, unit.modality, unit.trial,
+                plan.trial_duration_s, realtime=realtime, processes=processes,
+                master_config=master_config, slave_config=slave_config,
+            )
+            finished(index, info)
+            infos.append(info)
+        return infos
+    return run_units(_record_unit, units, jobs, finished)
+
+
+@dataclass(frozen=True, slots=True)
+class _TrialUnit:
+    """One lockstep trial for a worker process: the dataset folder and what to record."""
+
+    dataset_root: Path
+    master_cfg: MasterConfig
+    slave_cfg: SlaveConfig
+    participant: int
+    modality: Modality
+    trial: int
+    duration_s: float
+    episode_id: str | None
+
+
+def _record_unit(unit: _TrialUnit) -> EpisodeInfo:
+    """Record one trial into the dataset at ``unit.dataset_root`` (a worker's side)."""
+    # No recovery: the other workers' episodes are being recorded right now.
+    dataset = Dataset.open(unit.dataset_root, recover=False)
+    return record_trial(
+        dataset, unit.master_cfg, unit.slave_cfg, unit.participant, unit.modality, unit.trial,
+        unit.duration_s, episode_id=unit.episode_id,
+    )
 
 
 def recorded_keys(infos: Sequence[EpisodeInfo]) -> set[tuple[int, Modality, int]]:

@@ -24,6 +24,7 @@ from telerehab.experiments.demonstrations import (
     record_session,
 )
 from telerehab.experiments.imitation import ImitationResult, run_imitation
+from telerehab.experiments.parallel import run_units
 from telerehab.experiments.report_json import write_report
 from telerehab.learning.skill import (
     Demonstration,
@@ -138,6 +139,7 @@ def run_modality_experiment(
     *,
     progress: Progress | None = None,
     sink: Sink | None = None,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Run the whole experiment into ``out`` and return ``report.json``'s content.
 
@@ -152,9 +154,14 @@ def run_modality_experiment(
         slave_cfg: the slave config.
         progress: called after each step with a short description.
         sink: where to log the recording (None: no recording).
+        jobs: demonstrations, then participant × modality cells, run at once in worker
+            processes; the report is the same for any value.
 
     Returns:
         The report (also written to ``report.json``).
+
+    Raises:
+        ConfigError: ``jobs`` is not a whole number ≥ 1.
     """
     import dataclasses
 
@@ -165,51 +172,79 @@ def run_modality_experiment(
         (out / sub).mkdir(exist_ok=True)
     dataset = Dataset.create(out / "dataset")
     note = progress or (lambda _msg: None)
-    infos = record_session(dataset, master_cfg, slave_cfg, cfg.plan(), progress=note)
+    infos = record_session(
+        dataset, master_cfg, slave_cfg, cfg.plan(), progress=note, jobs=jobs
+    )
     if sink is not None:
         _log_demonstrations(sink, dataset, infos)
-    cells: list[CellResult] = []
-    for participant in range(1, cfg.participants + 1):
-        for modality in MODALITIES:
-            mine = [
-                i
-                for i in infos
+    units = [
+        _CellUnit(
+            out, dataset.root, cfg, slave_cfg, participant, modality,
+            tuple(
+                i for i in infos
                 if i.meta.participant == participant and i.meta.modality == modality
-            ]
-            demos = demonstrations_of(dataset, mine, cfg.learn)
-            skill = learn_skill(
-                demos,
-                cfg.learn,
-                metadata={
-                    "participant": participant,
-                    "modality": modality,
-                    "seed": cfg.seed,
-                    "dataset": "dataset",
-                    "episodes": [i.episode_id for i in mine],
-                },
-            )
-            model_path = save_skill(out / "models" / f"p{participant}_{modality}.npz", skill)
-            note(
-                f"P{participant} {modality.upper()} learned (K = {skill.state_model.n_components})"
-            )
-            result = run_imitation(slave_cfg, skill, cfg.imitation_duration_s)
-            result.table.save_npz(
-                out / "imitation" / f"p{participant}_{modality}.npz",
-                {
-                    "participant": participant,
-                    "modality": modality,
-                    "model": model_path.name,
-                    **result.summary(),
-                },
-            )
-            note(f"P{participant} {modality.upper()} imitated")
-            cell = CellResult(participant, modality, demos, skill, result, model_path)
-            cells.append(cell)
-            if sink is not None:
-                _log_cell(sink, cell)
+            ),
+        )
+        for participant in range(1, cfg.participants + 1)
+        for modality in MODALITIES
+    ]
+
+    def cell_done(_index: int, cell: CellResult) -> None:
+        label = f"P{cell.participant} {cell.modality.upper()}"
+        note(f"{label} learned (K = {cell.skill.state_model.n_components})")
+        note(f"{label} imitated")
+
+    cells = run_units(_learn_and_imitate_cell, units, jobs, cell_done)
+    if sink is not None:
+        for cell in cells:
+            _log_cell(sink, cell)
     report = build_report(cfg, cells)
     _write_figures(out / "figures", cfg, master_cfg, cells)
     return write_report(out, report, report_markdown(report))
+
+
+@dataclass(frozen=True, slots=True)
+class _CellUnit:
+    """One participant × modality: what its worker needs to learn and imitate (picklable)."""
+
+    out: Path
+    dataset_root: Path
+    cfg: ModalityConfig
+    slave_cfg: SlaveConfig
+    participant: int
+    modality: Modality
+    infos: tuple[EpisodeInfo, ...]
+
+
+def _learn_and_imitate_cell(unit: _CellUnit) -> CellResult:
+    """Learn the cell's skill from its demonstrations, save it, drive the slave with it."""
+    cfg, participant, modality = unit.cfg, unit.participant, unit.modality
+    dataset = Dataset.open(unit.dataset_root, recover=False)
+    mine = list(unit.infos)
+    demos = demonstrations_of(dataset, mine, cfg.learn)
+    skill = learn_skill(
+        demos,
+        cfg.learn,
+        metadata={
+            "participant": participant,
+            "modality": modality,
+            "seed": cfg.seed,
+            "dataset": "dataset",
+            "episodes": [i.episode_id for i in mine],
+        },
+    )
+    model_path = save_skill(unit.out / "models" / f"p{participant}_{modality}.npz", skill)
+    result = run_imitation(unit.slave_cfg, skill, cfg.imitation_duration_s)
+    result.table.save_npz(
+        unit.out / "imitation" / f"p{participant}_{modality}.npz",
+        {
+            "participant": participant,
+            "modality": modality,
+            "model": model_path.name,
+            **result.summary(),
+        },
+    )
+    return CellResult(participant, modality, demos, skill, result, model_path)
 
 
 def _log_demonstrations(sink: Sink, dataset: Dataset, infos: list[EpisodeInfo]) -> None:

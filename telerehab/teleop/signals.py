@@ -35,6 +35,11 @@ class SignalTable:
         self._row_bytes = 8 * len(columns)
         self._pack_row = struct.Struct(f"={len(columns)}d").pack_into
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle the filled rows and the capacity (a table crosses to or from a worker process)."""
+        filled = self.data[: self.rows].copy()
+        return (_restored_table, (self.columns, filled, self._capacity, self.dropped))
+
     def append(self, values: tuple[float, ...]) -> None:
         """Write the next row (values in column order)."""
         rows = self.rows
@@ -68,3 +73,14 @@ class SignalTable:
         tmp = path.with_suffix(".tmp.npz")
         np.savez(tmp, **arrays)  # type: ignore[arg-type]
         tmp.replace(path)
+
+
+def _restored_table(
+    columns: tuple[str, ...], filled: NDArray[np.float64], capacity: int, dropped: int
+) -> SignalTable:
+    """The table :meth:`SignalTable.__reduce__` pickled."""
+    table = SignalTable(columns, capacity)
+    table.data[: filled.shape[0]] = filled
+    table.rows = filled.shape[0]
+    table.dropped = dropped
+    return table

@@ -77,6 +77,36 @@ def test_ids_increase_and_recorders_can_interleave(dataset: Dataset) -> None:
     assert dataset.check() == []
 
 
+def test_an_episode_can_be_begun_under_a_planned_id(dataset: Dataset) -> None:
+    assert dataset.next_episode_id() == "000001"
+    later = dataset.begin_episode(make_meta(trial=1), ("time_s", "x_m"), episode_id="000002")
+    first = dataset.begin_episode(make_meta(trial=0), ("time_s", "x_m"), episode_id="000001")
+    for recorder in (later, first):
+        recorder.append_row((0.0, 1.0))
+        recorder.finish()
+    assert [(i.episode_id, i.meta.trial) for i in dataset.episodes()] == [
+        ("000001", 0), ("000002", 1)
+    ]
+    assert dataset.next_episode_id() == "000003"
+    assert dataset.check() == []
+
+
+@pytest.mark.parametrize(
+    ("episode_id", "match"),
+    [("000001", "exists already"), ("12", "six or more decimal digits"),
+     ("../000009", "six or more decimal digits")],
+)
+def test_a_planned_id_that_is_taken_or_malformed_is_refused(
+    dataset: Dataset, episode_id: str, match: str
+) -> None:
+    with dataset.begin_episode(make_meta(), ("time_s", "x_m")) as recorder:
+        recorder.append_row((0.0, 1.0))
+    with pytest.raises(DatasetError, match=match):
+        dataset.begin_episode(make_meta(), ("time_s", "x_m"), episode_id=episode_id)
+    assert [i.episode_id for i in dataset.episodes()] == ["000001"]
+    assert dataset.check() == []
+
+
 def test_exception_in_the_block_marks_incomplete_and_keeps_the_raw_rows(
     dataset: Dataset,
 ) -> None:

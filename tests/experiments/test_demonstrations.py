@@ -76,6 +76,17 @@ def test_a_bad_plan_is_refused_with_the_field() -> None:
         SessionPlan(participants=(1,), trials=0)
 
 
+@pytest.mark.parametrize("options", [{"realtime": True}, {"processes": True}])
+def test_real_time_trials_are_not_recorded_in_parallel(
+    tmp_path: Path, options: dict[str, bool]
+) -> None:
+    dataset = Dataset.create(tmp_path / "ds")
+    plan = SessionPlan(participants=(1,), trials=1, trial_duration_s=1.0)
+    with pytest.raises(ConfigError, match="one at a time"):
+        record_session(dataset, MasterConfig(), SlaveConfig(), plan, jobs=2, **options)
+    assert dataset.episodes() == []
+
+
 @pytest.mark.slow
 def test_realtime_tmkt_trial_over_two_processes_is_recorded(tmp_path: Path) -> None:
     from teleop.procs import free_port, session_name, write_configs
