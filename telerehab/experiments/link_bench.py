@@ -23,7 +23,8 @@ on both sides: the publishing thread writes the sample to the link itself). Meas
 two-core VM, same code, interleaved runs on a quiet host: this placement 4.8-5.3x, unpinned
 3.8-4.4x, each process on a core of its own (Zenoh threads with their side) 3.7-4.3x; without
 the low-latency transport 4.7-4.9x, 3.6-4.3x and 3.5-3.7x. Lockstep results do not depend on
-it. The real-time runs, the one-process run and the round trips are not pinned.
+it; ``lockstep_zenoh_default_transport_rtf`` is the same pinned run on Zenoh's default transport,
+measured beside it. The real-time runs, the one-process run and the round trips are not pinned.
 """
 
 from __future__ import annotations
@@ -110,12 +111,14 @@ def _two_processes(
     extra: tuple[str, ...] = (),
     name: str = "",
     isolate_slave_loop: tuple[int, int] | None = None,
+    low_latency: bool | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Run master and slave as two processes; return their statistics files.
 
     ``extra`` is added to both command lines (e.g. ``--rerun save=...``); ``name`` names the
     run's output folder (default: the clock); ``isolate_slave_loop`` = (loop core, other core)
-    pins the slave's control thread alone on the first (see the module docstring).
+    pins the slave's control thread alone on the first (see the module docstring);
+    ``low_latency`` sets Zenoh's low-latency transport on both sides (None: on in lockstep).
     """
     port = free_loopback_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -124,14 +127,16 @@ def _two_processes(
     master_cfg = folder / "master.toml"
     # Lockstep runs on Zenoh's low-latency transport, as one deploys a lockstep experiment
     # across processes (see the module docstring); the real-time runs keep Zenoh's default.
-    low_latency = "low_latency = true\n" if clock == "lockstep" else ""
+    if low_latency is None:
+        low_latency = clock == "lockstep"
+    transport = "low_latency = true\n" if low_latency else ""
     slave_cfg.write_text(
         f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["{endpoint}"]\n'
-        + low_latency
+        + transport
     )
     master_cfg.write_text(
         f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{endpoint}"]\n'
-        + low_latency
+        + transport
     )
     out = folder / (name or clock)
     common = ["--clock", clock, "--out", str(out), *extra]
@@ -232,6 +237,14 @@ def run_link_bench(
         result["lockstep_zenoh_wait_s"] = {
             role: lockstep[role]["sections"]["link_in_s"] for role in ("master", "slave")
         }
+        # The same run on Zenoh's default transport, for comparison (not a target key).
+        default_transport = _two_processes(
+            "lockstep", lockstep_duration_s, folder, name="lockstep-default-transport",
+            isolate_slave_loop=cpus, low_latency=False,
+        )
+        result["lockstep_zenoh_default_transport_rtf"] = min(
+            default_transport[role]["timing"]["realtime_factor"] for role in ("master", "slave")
+        )
         realtime = _two_processes("realtime", rt_duration_s, folder)
         # The same real-time run with both sides streaming to Rerun files (the relay thread in
         # each control process, the logging in a worker process per side).
