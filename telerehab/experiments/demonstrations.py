@@ -527,7 +527,8 @@ def record_session(
         )
     done = set(skip)
     keys = [key for key in plan.trial_keys() if key not in done]
-    first = int(dataset.next_episode_id())
+    # In parallel the ids are planned here, in the plan's order; in turn each takes the next.
+    first = int(dataset.next_episode_id()) if jobs > 1 else 0
     units = [
         _TrialUnit(
             dataset.root, master_cfg, slave_cfg, participant, modality, trial,

@@ -451,6 +451,16 @@ class _LiveSession:
         """The first feedback satisfying ``pred`` within the start timeout."""
         return self.watch.wait_for(pred, self.cfg.start_timeout_s, what)
 
+    def wait_past_trigger(
+        self, also: Callable[[FeedbackMsg], bool] = lambda m: True
+    ) -> FeedbackMsg:
+        """The first feedback with the drawer past the trigger, engaged, and ``also`` true."""
+        trigger_m = self.cfg.trigger_drawer_m
+        return self.wait_for(
+            lambda m: also(m) and m.drawer_position_m >= trigger_m and not _held(m),
+            f"the drawer past {1e3 * trigger_m:.0f} mm",
+        )
+
     def finish_master(self, child: _Child) -> None:
         """Wait for a master's demonstration to end cleanly.
 
@@ -1019,10 +1029,7 @@ def _master_crash(
     slave = session.start_slave("slave")
     session.wait_for(lambda m: True, "the slave's first feedback")
     first = session.start_master("master1", trial=0)
-    hit = session.wait_for(
-        lambda m: m.drawer_position_m >= cfg.trigger_drawer_m and not _held(m),
-        f"the drawer past {1e3 * cfg.trigger_drawer_m:.0f} mm",
-    )
+    hit = session.wait_past_trigger()
     before = session.finished_episodes()
     first.kill()
     session.wait_for(_held, "the slave's safe hold")
@@ -1061,10 +1068,7 @@ def _router_restart(
     slave = session.start_slave("slave")
     session.wait_for(lambda m: True, "the slave's first feedback")
     master = session.start_master("master", trial=0)
-    hit = session.wait_for(
-        lambda m: m.drawer_position_m >= cfg.trigger_drawer_m and not _held(m),
-        f"the drawer past {1e3 * cfg.trigger_drawer_m:.0f} mm",
-    )
+    hit = session.wait_past_trigger()
     t_kill = time.monotonic()
     router.kill()
     time.sleep(cfg.router_down_s)  # the router's down time: the fault itself, not a wait
@@ -1114,11 +1118,7 @@ def _slave_crash(
     slave1 = session.start_slave("slave1")
     up1 = session.wait_for(lambda m: m.epoch != up0.epoch, "the second slave's feedback")
     master = session.start_master("masterB", trial=1)
-    hit = session.wait_for(
-        lambda m: m.epoch == up1.epoch and m.drawer_position_m >= cfg.trigger_drawer_m
-        and not _held(m),
-        f"the drawer past {1e3 * cfg.trigger_drawer_m:.0f} mm",
-    )
+    hit = session.wait_past_trigger(lambda m: m.epoch == up1.epoch)
     before = session.finished_episodes()
     seen = session.watch.poll()  # the slave's time just before the kill
     slave1.kill()

@@ -79,19 +79,19 @@ def run_units(
     done: dict[int, R] = {}
     context = multiprocessing.get_context("spawn")
     level = logging.getLogger().getEffectiveLevel()
-    with ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         max_workers=min(jobs, len(units)), mp_context=context,
         initializer=_init_worker, initargs=(level,),
-    ) as pool:
+    )
+    try:
         futures: dict[Future[R], int] = {pool.submit(fn, unit): i for i, unit in enumerate(units)}
-        try:
-            for future in as_completed(futures):
-                index = futures[future]
-                done[index] = future.result()
-                if on_done is not None:
-                    on_done(index, done[index])
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+        for future in as_completed(futures):
+            index = futures[future]
+            done[index] = future.result()
+            if on_done is not None:
+                on_done(index, done[index])
+    finally:
+        # After a unit's exception (or Ctrl-C), the units not yet started are dropped rather
+        # than run to the end; on success there are none left.
+        pool.shutdown(wait=True, cancel_futures=True)
     return [done[i] for i in range(len(units))]
