@@ -137,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--child", choices=WORKLOADS, help=argparse.SUPPRESS)
     parser.add_argument("--duration-s", type=float, default=1.0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.child is None and not 0.0 < args.short_s < args.long_s:
+        parser.error(f"need 0 < --short-s < --long-s; got {args.short_s} and {args.long_s}")
     if args.child is not None:
         print(json.dumps(_child(args.child, args.duration_s)))
         return 0
@@ -144,9 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     if valgrind is None:
         print("valgrind is not on PATH (Debian: apt-get install valgrind)", file=sys.stderr)
         return 2
-    with tempfile.TemporaryDirectory(prefix="telerehab-callgrind-") as tmp, ThreadPoolExecutor(
-        2
-    ) as pool:
+    with (
+        tempfile.TemporaryDirectory(prefix="telerehab-callgrind-") as tmp,
+        ThreadPoolExecutor(2) as pool,  # this host's two cores
+    ):
         jobs = {
             (w, d): pool.submit(_counted, valgrind, w, d, Path(tmp))
             for w in WORKLOADS
@@ -159,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         cost[w] = per_tick(short, long, short_ticks, long_ticks)
     us_per_tick = _native_us_per_tick(args.long_s)
     rate = cost["pair"] / us_per_tick  # instructions per µs, this host, now
-    budget = rate * 1e6 / (TARGET_RTF * 1e3)
+    budget = rate * 1e3 / TARGET_RTF  # a 1 ms tick (1 kHz, the default) in 1/TARGET_RTF of its time
     for w in WORKLOADS:
         print(f"{w:<8} {cost[w] / 1e3:8.1f} k instructions per tick")
     print(f"pair natively {us_per_tick:.1f} µs per tick ({1e3 / us_per_tick:.2f}× real time): "
