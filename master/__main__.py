@@ -1,7 +1,7 @@
-"""``python -m master``: the therapist-side process (the same as ``telerehab master``)."""
+"""``python -m master``: the therapist-side program (``telerehab master`` runs the same)."""
 
 import sys
 
-from telerehab.cli import main
+from master.app import main
 
-sys.exit(main(["master", *sys.argv[1:]]))
+sys.exit(main())

@@ -1,7 +1,7 @@
-"""``python -m slave``: the patient-side process (the same as ``telerehab slave``)."""
+"""``python -m slave``: the patient-side program (``telerehab slave`` runs the same)."""
 
 import sys
 
-from telerehab.cli import main
+from slave.app import main
 
-sys.exit(main(["slave", *sys.argv[1:]]))
+sys.exit(main())

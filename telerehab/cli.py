@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import Any
 from telerehab import __version__
 from telerehab.cli_learning import add_learning_parsers
 from telerehab.errors import TelerehabError
+from telerehab.side_options import add_link_options, add_rerun_options
 
 log = logging.getLogger("telerehab")
 
@@ -20,15 +22,15 @@ log = logging.getLogger("telerehab")
 def _cmd_bench(args: argparse.Namespace) -> int:
     result: dict[str, Any]
     if args.what == "slave":
-        from telerehab.experiments.slave_bench import run_slave_bench
+        from telerehab.bench.slave import run_slave_bench
 
         result = run_slave_bench(duration_s=args.duration_s or 10.0)
     elif args.what == "link":
-        from telerehab.experiments.link_bench import run_link_bench
+        from telerehab.bench.link import run_link_bench
 
         result = run_link_bench(rt_duration_s=args.duration_s if args.duration_s else 30.0)
     elif args.what == "gmr":
-        from telerehab.learning.bench import run_gmr_bench
+        from telerehab.bench.gmr import run_gmr_bench
 
         result = run_gmr_bench()
     else:  # pragma: no cover - argparse restricts the choices
@@ -101,7 +103,7 @@ def _cmd_data(args: argparse.Namespace) -> int:
     from telerehab.data import Dataset, commands
 
     if args.data_command == "bench":
-        from telerehab.data.bench import run_recorder_bench
+        from telerehab.bench.recorder import run_recorder_bench
 
         result = run_recorder_bench(rows=args.rows, paced=args.paced)
         for key, value in result.items():
@@ -150,101 +152,23 @@ def _add_data_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
     data.set_defaults(func=_cmd_data)
 
 
-def _add_link_options(parser: argparse.ArgumentParser, *, both: bool = False) -> None:
-    """The options that override a side's config for one run."""
-    where = "both directions" if both else "this side's outgoing direction"
-    parser.add_argument("--session", help="session id (overrides link.session_id)")
-    parser.add_argument("--duration-s", type=float, default=None,
-                        help="simulated seconds to run (default: until Ctrl-C; teleop: 10)")
-    parser.add_argument("--clock", choices=["realtime", "lockstep"], default=None,
-                        help="overrides clock.mode")
-    parser.add_argument("--delay-ms", type=float, default=None, help=f"fixed delay on {where}")
-    parser.add_argument("--jitter-ms", type=float, default=None, help=f"jitter on {where}")
-    parser.add_argument("--loss", type=float, default=None,
-                        help=f"Bernoulli loss probability in [0, 1] on {where}")
-    parser.add_argument("--seed", type=int, default=None, help="overrides seed")
-    parser.add_argument("--out", default=None, help="folder for the signals and statistics")
-
-
-def _add_rerun_options(parser: argparse.ArgumentParser) -> None:
-    """``--rerun`` and ``--rerun-bind`` (see the README's "Visualisation (Rerun)")."""
-    from telerehab.viz import SPEC_CHOICES
-
-    parser.add_argument("--rerun", default="off", metavar="SPEC",
-                        help=f"stream to Rerun: {SPEC_CHOICES}; default off")
-    parser.add_argument("--rerun-bind", default="127.0.0.1", metavar="ADDR",
-                        help="address --rerun serve listens on (default 127.0.0.1; 0.0.0.0 "
-                             "exposes the session's data to the network)")
-
-
 def _cmd_view(args: argparse.Namespace) -> int:
     from telerehab.viz.viewer import view_recordings
 
     return view_recordings([Path(p) for p in args.paths], web=args.web, bind=args.bind)
 
 
-def _apply_overrides(cfg: Any, args: argparse.Namespace) -> Any:
-    """A side's config with the command-line overrides applied (validated)."""
-    import dataclasses
-
-    from telerehab.config.link import with_overrides
-
-    link = with_overrides(
-        cfg.link,
-        session_id=args.session,
-        delay_ms=args.delay_ms,
-        jitter_ms=args.jitter_ms,
-        loss=args.loss,
-    )
-    changes: dict[str, Any] = {"link": link}
-    if args.clock is not None:
-        changes["clock"] = dataclasses.replace(cfg.clock, mode=args.clock)
-    if args.seed is not None:
-        changes["seed"] = args.seed
-    try:
-        return dataclasses.replace(cfg, **changes)
-    except TelerehabError as exc:
-        raise type(exc)(f"command line: {exc}") from None
-
-
 def _cmd_side(args: argparse.Namespace) -> int:
-    from telerehab.config.master import MasterConfig, load_master_config
-    from telerehab.config.slave import SlaveConfig, load_slave_config
-    from telerehab.teleop.process import run_process, stop_on_signals
-    from telerehab.viz import parse_sink_spec
+    """``telerehab master|slave ARGS``: this process becomes ``python -m master|slave ARGS``.
 
-    out = Path(args.out) if args.out else None
-    rerun = parse_sink_spec(args.rerun)
-    with stop_on_signals() as stop:
-        if args.command == "master":
-            mcfg = load_master_config(args.config) if args.config else MasterConfig()
-            report = run_process(
-                "master",
-                master_cfg=_apply_overrides(mcfg, args),
-                duration_s=args.duration_s,
-                out_dir=out,
-                stop=stop,
-                participant=args.participant,
-                trial=args.trial,
-                rerun=rerun,
-                rerun_bind=args.rerun_bind,
-            )
-        else:
-            scfg = load_slave_config(args.config) if args.config else SlaveConfig()
-            report = run_process(
-                "slave",
-                slave_cfg=_apply_overrides(scfg, args),
-                duration_s=args.duration_s,
-                out_dir=out,
-                stop=stop,
-                participant=args.participant,
-                rerun=rerun,
-                rerun_bind=args.rerun_bind,
-                record_dir=Path(args.record) if args.record else None,
-            )
-    for line in report.lines():
-        print(line, flush=True)
-    return 0
+    The library does not import the programs (they import it); the process is handed over to
+    them with its pid, so a supervisor's signals reach the program itself.
+    """
+    argv = [sys.executable, "-m", args.command, *(["-v"] if args.verbose else []), *args.argv]
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, argv)
+    return 0  # pragma: no cover - execv does not return
 
 
 def _cmd_teleop(args: argparse.Namespace) -> int:
@@ -254,13 +178,15 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
 
     from telerehab.config.master import MasterConfig, load_master_config
     from telerehab.config.slave import SlaveConfig, load_slave_config
-    from telerehab.teleop.process import stop_on_signals
-    from telerehab.teleop.session import build_operator, run_pair
+    from telerehab.process import stop_on_signals
+    from telerehab.session import run_pair
+    from telerehab.side_options import apply_overrides
+    from telerehab.teleoperator.build import build_operator
     from telerehab.viz import parse_sink_spec
 
     mcfg = load_master_config(args.master_config) if args.master_config else MasterConfig()
     scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
-    mcfg, scfg = _apply_overrides(mcfg, args), _apply_overrides(scfg, args)
+    mcfg, scfg = apply_overrides(mcfg, args), apply_overrides(scfg, args)
     if args.clock is None:
         scfg = dataclasses.replace(scfg, clock=dataclasses.replace(scfg.clock, mode="lockstep"))
     mode = scfg.clock.mode
@@ -318,28 +244,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=_cmd_bench)
 
     for role in ("slave", "master"):
-        side = sub.add_parser(role, help=f"run the {role} process (one side of a session)")
-        side.add_argument("--config", help=f"{role} TOML (default: built-in defaults)")
-        _add_link_options(side)
-        _add_rerun_options(side)
-        if role == "master":
-            side.add_argument("--participant", type=int, default=0,
-                              help="simulated participant number")
-            side.add_argument("--trial", type=int, default=0, help="trial number")
-        else:
-            side.add_argument("--record", default=None, metavar="DATASET",
-                              help="record every master's demonstration as an episode of this "
-                                   "dataset (made if missing; a killed slave's episode is "
-                                   "recovered at the next start)")
-            side.add_argument("--participant", type=int, default=0,
-                              help="participant number written in the recorded episodes")
-        side.set_defaults(func=_cmd_side)
+        side = sub.add_parser(role, help=f"run the {role} program (python -m {role}; "
+                              f"telerehab {role} --help for its options)", add_help=False)
+        side.set_defaults(func=_cmd_side, argv=[])
 
     teleop = sub.add_parser("teleop", help="master and slave in one process (quick runs)")
     teleop.add_argument("--master-config", help="master TOML")
     teleop.add_argument("--slave-config", help="slave TOML")
-    _add_link_options(teleop, both=True)
-    _add_rerun_options(teleop)
+    add_link_options(teleop, both=True)
+    add_rerun_options(teleop)
     teleop.add_argument("--participant", type=int, default=0)
     teleop.add_argument("--trial", type=int, default=0)
     teleop.set_defaults(func=_cmd_teleop)
@@ -366,7 +279,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; exit non-zero with one clear line on a project error."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if args.command in ("master", "slave"):
+        args.argv = rest  # every option after the side's name is the program's own
+    elif rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.ERROR,
         format="%(levelname)s %(name)s: %(message)s",

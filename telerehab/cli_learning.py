@@ -150,7 +150,7 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
     from telerehab.config.slave import SlaveConfig, load_slave_config
     from telerehab.experiments.imitation import run_imitation
     from telerehab.learning.skill import load_skill
-    from telerehab.teleop.process import stop_on_signals
+    from telerehab.process import stop_on_signals
 
     skill = load_skill(args.model)
     scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()

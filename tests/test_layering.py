@@ -7,8 +7,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = {"master", "slave", "tools", "tests"}
 VIZ = ROOT / "telerehab" / "viz"
-VIZ_FREE = ("config", "control", "data", "dynamics", "haptics", "humans", "link", "security",
-            "sim", "timing", "errors.py", "station.py")
+VIZ_FREE = ("config", "data", "link", "robot", "security", "teleoperator", "timing", "errors.py",
+            "passivity.py", "seeding.py")
 """Parts of the library that must work without visualisation: they never import telerehab.viz."""
 
 
@@ -34,8 +34,22 @@ def test_library_imports_no_process_or_tool() -> None:
 
 def test_master_and_slave_never_import_each_other() -> None:
     for side, other in (("master", "slave"), ("slave", "master")):
-        for p in (ROOT / side).rglob("*.py"):
+        files = list((ROOT / side).rglob("*.py"))
+        assert sum(len(p.read_text().splitlines()) for p in files) > 60  # a program, not a shell
+        for p in files:
             assert other not in _imports(p), p
+
+
+def test_the_robot_and_the_teleoperator_never_import_each_other() -> None:
+    for side, other in (("robot", "teleoperator"), ("teleoperator", "robot")):
+        files = list((ROOT / "telerehab" / side).rglob("*.py"))
+        assert len(files) >= 5
+        offenders = sorted(
+            str(p.relative_to(ROOT))
+            for p in files
+            if any(m.startswith(f"telerehab.{other}") for m in _modules(p))
+        )
+        assert offenders == [], offenders
 
 
 def _modules(path: Path) -> set[str]:

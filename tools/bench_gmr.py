@@ -4,7 +4,7 @@ import json
 import logging
 import sys
 
-from telerehab.learning.bench import (
+from telerehab.bench.gmr import (
     TARGET_BATCH_100K_MS,
     TARGET_FIT_S,
     TARGET_SINGLE_QUERY_US,

@@ -39,7 +39,7 @@ PARTS = (
 
 def _fresh_station() -> Any:
     from telerehab.config.slave import SlaveConfig
-    from telerehab.station import SlaveStation
+    from telerehab.robot.station import SlaveStation
 
     station = SlaveStation(SlaveConfig())
     station.hold(False)
@@ -170,7 +170,7 @@ def main() -> int:
     args = parser.parse_args()
     if args.worker:
         return worker(args.repeats, args.trajectory)
-    from telerehab.sim.scenes import scenes_dir
+    from telerehab.robot.scenes import scenes_dir
 
     os.environ.setdefault("TELEREHAB_SCENES", str(scenes_dir()))
     variants: dict[str, str | None] = {Path(b).name: str(Path(b).resolve()) for b in args.baseline}

@@ -3,7 +3,7 @@
     .venv/bin/python tools/lockstep_budget.py [--rounds 3] [--duration-s 5]
 
 The figure of interest is ``lockstep_inproc_rtf`` of ``telerehab bench link`` (simulated seconds
-per wall second of :func:`telerehab.teleop.session.run_pair` in lockstep, target 10, i.e.
+per wall second of :func:`telerehab.session.run_pair` in lockstep, target 10, i.e.
 100 µs per tick for master, slave and link together). This tool runs that same trial as it is
 and with parts of its numeric Python replaced by stand-ins that cost (almost) nothing:
 
@@ -51,8 +51,8 @@ def _replace(owner: type, name: str, stand_in: Callable[..., Any]) -> None:
 
 def _stub(parts: tuple[str, ...]) -> None:
     """Replace the named parts by near-free stand-ins (in this worker process only)."""
-    from telerehab.control import safety, tde_impedance
-    from telerehab.humans import therapist
+    from telerehab.robot import safety, tde_impedance
+    from telerehab.teleoperator.operators import therapist
 
     controller = tde_impedance.TDEImpedanceController
     # The controller's halves run for real once per controller, so that the state the
@@ -101,7 +101,8 @@ def _worker(parts: tuple[str, ...], duration_s: float) -> dict[str, float]:
     _stub(parts)
     from telerehab.config.master import MasterConfig
     from telerehab.config.slave import SlaveConfig
-    from telerehab.teleop.session import build_operator, run_pair
+    from telerehab.session import run_pair
+    from telerehab.teleoperator.build import build_operator
 
     master_cfg = MasterConfig()
     best = 0.0
@@ -118,7 +119,7 @@ def _mujoco_releases_gil(steps: int = 20000) -> float:
     import mujoco
 
     from telerehab.config.slave import SlaveConfig
-    from telerehab.station import SlaveStation
+    from telerehab.robot.station import SlaveStation
 
     sims = [SlaveStation(SlaveConfig()).sim for _ in range(2)]
 

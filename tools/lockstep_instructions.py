@@ -77,7 +77,8 @@ def _child(workload: str, duration_s: float) -> dict[str, float]:
 
     if workload == "pair":
         from telerehab.config.master import MasterConfig
-        from telerehab.teleop.session import build_operator, run_pair
+        from telerehab.session import run_pair
+        from telerehab.teleoperator.build import build_operator
 
         master_cfg = MasterConfig()
         pair = run_pair(
@@ -86,7 +87,7 @@ def _child(workload: str, duration_s: float) -> dict[str, float]:
         return {"ticks": pair.ticks, "rtf": pair.timing.realtime_factor}
     import mujoco
 
-    from telerehab.station import SlaveStation
+    from telerehab.robot.station import SlaveStation
 
     station = SlaveStation(SlaveConfig())
     station.hold(False)

@@ -207,7 +207,7 @@ def screenshot(chromium: str, url: str, out: Path, *, width: int, height: int,
 
 def _side(role: str, config: Path, args: list[str], log: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        [sys.executable, "-m", "telerehab.cli", role, "--config", str(config), *args],
+        [sys.executable, "-m", role, "--config", str(config), *args],
         stdout=log.open("wb"),
         stderr=subprocess.STDOUT,
     )

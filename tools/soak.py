@@ -52,7 +52,7 @@ def run(clock: str, duration_s: float, folder: Path, sample_s: float) -> dict[st
     procs = {}
     for role in ("slave", "master"):
         procs[role] = subprocess.Popen(
-            [sys.executable, "-m", "telerehab.cli", role, "--config", str(folder / f"{role}.toml"),
+            [sys.executable, "-m", role, "--config", str(folder / f"{role}.toml"),
              "--clock", clock, "--duration-s", str(duration_s), "--out", str(folder / role)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     samples: dict[str, list[tuple[float, int]]] = {r: [] for r in procs}

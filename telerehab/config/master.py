@@ -258,7 +258,8 @@ class MasterConfig:
         passivity: time-domain passivity control of the force reflection (the master's PC).
         push_after_reference_n: once their reference has ended, the simulated therapist pushes
             this much more into the drawer and holds (the delay sweep's stiff-contact
-            condition, :class:`telerehab.humans.contact.KeepPushing`) [N]; 0 = no push.
+            condition, :class:`~telerehab.teleoperator.operators.contact.KeepPushing`) [N];
+            0 = no push.
     """
 
     seed: int = bounded(0, ge=0)

@@ -329,7 +329,7 @@ def _check_tde_bound(cfg: SlaveConfig, source: str) -> None:
     """Reject an explicit M̄ outside 0 < M̄_ii < 2·min_q M_ii(q) (references.md §2)."""
     if not cfg.controller.tde.mbar_kg_m2:
         return
-    from telerehab.dynamics.bounds import tde_mbar_bound
+    from telerehab.robot.bounds import tde_mbar_bound
 
     bound = tde_mbar_bound(cfg)
     for i, (value, limit) in enumerate(zip(cfg.controller.tde.mbar_kg_m2, bound, strict=True)):

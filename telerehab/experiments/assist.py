@@ -19,8 +19,6 @@ from telerehab.errors import ConfigError
 from telerehab.experiments import figures
 from telerehab.experiments.demonstrations import RMKT_COLUMNS, run_rmkt_trial, session_config
 from telerehab.experiments.report_json import write_report
-from telerehab.humans.assist import AssistingTherapist, AssistParams, Phase, PullAndRelease
-from telerehab.humans.operator import Operator, OperatorView
 from telerehab.learning.stiffness import (
     METHODS,
     ForceDemo,
@@ -30,6 +28,13 @@ from telerehab.learning.stiffness import (
     load_stiffness,
     save_stiffness,
 )
+from telerehab.teleoperator.operators.assist import (
+    AssistingTherapist,
+    AssistParams,
+    Phase,
+    PullAndRelease,
+)
+from telerehab.teleoperator.operators.base import Operator, OperatorView
 
 if TYPE_CHECKING:
     from telerehab.viz import Sink

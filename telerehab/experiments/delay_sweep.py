@@ -17,7 +17,6 @@ from telerehab.config.dump import to_toml
 from telerehab.config.link import with_overrides
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
-from telerehab.control.passivity import PassivityMode
 from telerehab.data import Dataset, EpisodeInfo
 from telerehab.errors import ConfigError
 from telerehab.experiments import figures
@@ -35,8 +34,10 @@ from telerehab.experiments.report_json import json_ready, write_report
 from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
 from telerehab.link.zenoh_transport import free_loopback_port
-from telerehab.teleop.session import build_operator, build_therapist, run_pair
-from telerehab.teleop.slave_side import SLAVE_COLUMNS
+from telerehab.passivity import PassivityMode
+from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.session import run_pair
+from telerehab.teleoperator.build import build_operator, build_therapist
 from telerehab.timing.clock import ClockMode
 
 if TYPE_CHECKING:

@@ -24,13 +24,14 @@ from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
 from telerehab.data.recorder import EpisodeRecorder
 from telerehab.errors import ConfigError, TransportError
 from telerehab.experiments.parallel import check_jobs, run_units
-from telerehab.humans.operator import Operator, OperatorView
-from telerehab.humans.reference import ReferenceTrajectory
-from telerehab.humans.therapist import SimulatedTherapist
-from telerehab.station import SlaveStation
-from telerehab.teleop.master_side import MASTER_COLUMNS, MasterSide
-from telerehab.teleop.session import build_therapist, run_pair
-from telerehab.teleop.slave_side import SLAVE_COLUMNS, SlaveSide
+from telerehab.robot.side import SLAVE_COLUMNS, SlaveSide
+from telerehab.robot.station import SlaveStation
+from telerehab.session import run_pair
+from telerehab.teleoperator.build import build_therapist
+from telerehab.teleoperator.operators.base import Operator, OperatorView
+from telerehab.teleoperator.operators.reference import ReferenceTrajectory
+from telerehab.teleoperator.operators.therapist import SimulatedTherapist
+from telerehab.teleoperator.side import MASTER_COLUMNS, MasterSide
 from telerehab.timing.clock import make_clock
 
 _LOG = logging.getLogger(__name__)
@@ -316,7 +317,6 @@ def run_tmkt_trial_processes(
         base = [
             sys.executable,
             "-m",
-            "telerehab.cli",
             role,
             "--clock",
             "realtime",

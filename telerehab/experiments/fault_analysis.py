@@ -2,7 +2,7 @@
 
 Numpy in, numbers out, no I/O. ``signals`` is a side's table as saved (``slave.npz``) or as
 recorded (an episode): one float64 array of shape (rows,) per column of
-:data:`~telerehab.teleop.slave_side.SLAVE_COLUMNS`, one row per tick.
+:data:`~telerehab.robot.side.SLAVE_COLUMNS`, one row per tick.
 """
 
 from __future__ import annotations

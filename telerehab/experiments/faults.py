@@ -51,7 +51,7 @@ from telerehab.link.codec import decode_feedback
 from telerehab.link.keys import feedback_key
 from telerehab.link.messages import FeedbackFlags, FeedbackMsg, MessageRejectedError
 from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport, free_loopback_port
-from telerehab.teleop.slave_side import SLAVE_COLUMNS
+from telerehab.robot.side import SLAVE_COLUMNS
 
 _LOG = logging.getLogger(__name__)
 
@@ -78,12 +78,12 @@ _ZENOH_RETRY: Final = {
 """The Zenoh file every process of a run gets: reconnect to a lost peer or router every 20 ms,
 backing off to 200 ms (Zenoh's default starts at 1 s and doubles to 4 s)."""
 _LOG_EVENTS: Final = {
-    "safe_hold": ("telerehab.teleop.slave_side", "slave safe hold at"),
-    "engaged": ("telerehab.teleop.slave_side", "slave engaged at"),
+    "safe_hold": ("telerehab.robot.side", "slave safe hold at"),
+    "engaged": ("telerehab.robot.side", "slave engaged at"),
     "stream_takeover": ("telerehab.link.receiver", "took over stream epoch"),
-    "feedback_lost": ("telerehab.teleop.master_side", "master: feedback lost"),
-    "episode_recovered": ("telerehab.teleop.process", ": recovered "),
-    "episode_finished": ("telerehab.teleop.session_recorder", " complete: "),
+    "feedback_lost": ("telerehab.teleoperator.side", "master: feedback lost"),
+    "episode_recovered": ("telerehab.process", ": recovered "),
+    "episode_finished": ("telerehab.robot.recording", " complete: "),
 }
 """What the runs log, counted per fault: (logger, text) of each kind of line (see the README)."""
 
@@ -397,9 +397,8 @@ class _LiveSession:
         argv = [
             sys.executable,
             "-m",
-            "telerehab.cli",
-            "-v",
             role,
+            "-v",
             "--config",
             str(self.slave_toml if role == "slave" else self.master_toml),
             "--clock",

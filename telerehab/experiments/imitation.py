@@ -11,10 +11,10 @@ from typing import Final
 import numpy as np
 
 from telerehab.config.slave import SlaveConfig
+from telerehab.data.signals import SignalTable
 from telerehab.experiments.demonstrations import tmkt_config
 from telerehab.learning.skill import Skill
-from telerehab.station import SlaveStation
-from telerehab.teleop.signals import SignalTable
+from telerehab.robot.station import SlaveStation
 from telerehab.timing.clock import ClockMode, TimingStats, make_clock
 
 IMITATION_COLUMNS: Final = (

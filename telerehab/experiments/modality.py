@@ -34,7 +34,7 @@ from telerehab.learning.skill import (
     learn_skill,
     save_skill,
 )
-from telerehab.teleop.session import build_therapist
+from telerehab.teleoperator.build import build_therapist
 
 if TYPE_CHECKING:
     from telerehab.viz import Sink

@@ -49,8 +49,8 @@ if TYPE_CHECKING:
     from telerehab.config.master import MasterConfig
     from telerehab.config.slave import SlaveConfig
     from telerehab.link.receiver import LinkStats
-    from telerehab.teleop.master_side import MasterSide
-    from telerehab.teleop.slave_side import SlaveSide
+    from telerehab.robot.side import SlaveSide
+    from telerehab.teleoperator.side import MasterSide
 
 _LOG = logging.getLogger(__name__)
 
@@ -74,7 +74,7 @@ _PIPE_BYTES: Final = 1 << 20
 
 
 class TableView(Protocol):
-    """What the relay reads of a signal table (``telerehab.teleop.signals.SignalTable``)."""
+    """What the relay reads of a signal table (``telerehab.data.signals.SignalTable``)."""
 
     columns: tuple[str, ...]
     data: NDArray[np.float64]

@@ -109,7 +109,7 @@ class SessionLogger:
 
     # ----------------------------------------------------------------------------- setup
     def _init_slave_scene(self, scene_name: str) -> None:
-        from telerehab.sim.rehab_sim import load_model
+        from telerehab.robot.rehab_sim import load_model
 
         model = load_model(scene_name)
         self.rec.log(entities.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)

@@ -3,8 +3,8 @@ from pathlib import Path
 import pytest
 
 from telerehab.config.slave import SlaveConfig, load_slave_config
-from telerehab.dynamics.bounds import tde_mbar_bound
 from telerehab.errors import ConfigError
+from telerehab.robot.bounds import tde_mbar_bound
 
 ROOT = Path(__file__).resolve().parents[2]
 

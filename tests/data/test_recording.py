@@ -12,8 +12,8 @@ import pytest
 from telerehab import __version__
 from telerehab.data import Dataset, EpisodeMeta, unit_of
 from telerehab.errors import DatasetError
-from telerehab.teleop.master_side import MASTER_COLUMNS
-from telerehab.teleop.slave_side import SLAVE_COLUMNS
+from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.teleoperator.side import MASTER_COLUMNS
 
 from .conftest import PERIOD_S, make_meta, record, slave_table
 from .recorder_proc import COLUMNS as PROC_COLUMNS

@@ -89,9 +89,8 @@ def test_real_time_trials_are_not_recorded_in_parallel(
 
 @pytest.mark.slow
 def test_realtime_tmkt_trial_over_two_processes_is_recorded(tmp_path: Path) -> None:
-    from teleop.procs import free_port, session_name, write_configs
-
     from telerehab.cli import main
+    from tests.teleop.procs import free_port, session_name, write_configs
 
     port = free_port()
     slave_toml, master_toml = write_configs(

@@ -28,8 +28,8 @@ def test_worker_reports_the_trials_speed_as_built_and_with_stand_ins() -> None:
 def test_stand_ins_replace_the_named_parts_only() -> None:
     probe = (
         "import sys; sys.path.insert(0, sys.argv[1]); import lockstep_budget as b; "
-        "from telerehab.control.tde_impedance import TDEImpedanceController as C; "
-        "from telerehab.control.safety import SafetyLayer as S; "
+        "from telerehab.robot.tde_impedance import TDEImpedanceController as C; "
+        "from telerehab.robot.safety import SafetyLayer as S; "
         "before = (C.prepare, C.finish, S.limit_reference); b._stub(('prepare',)); "
         "print(C.prepare is not before[0], C.finish is before[1], S.limit_reference is before[2])"
     )

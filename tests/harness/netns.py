@@ -4,8 +4,8 @@ Typical use in a test (the fixture skips, with the reason, where namespaces cann
 Pytest imports this package as ``harness`` (``tests/`` has no ``__init__.py``, so its rootdir-style
 ``prepend`` import mode puts ``tests/`` on ``sys.path``); inside ``tests/harness`` use ``.netns``::
 
-    from harness.netns import NetnsPair, harness_command, netns_pair_fixture  # noqa: F401
-    from harness.netns import popen_in, read_ready_line, stop_process
+    from tests.harness.netns import NetnsPair, harness_command, netns_pair_fixture  # noqa: F401
+    from tests.harness.netns import popen_in, read_ready_line, stop_process
 
     @pytest.mark.integration
     def test_across_hosts(netns_pair: NetnsPair) -> None:

@@ -11,13 +11,6 @@ from hypothesis import strategies as st
 
 from telerehab.errors import ConfigError
 from telerehab.link.codec import decode_command, decode_feedback, encode
-from telerehab.link.malformed import (
-    RECEIVER_KINDS,
-    MalformedKind,
-    MalformedMessage,
-    expected_counts,
-    generate_malformed,
-)
 from telerehab.link.messages import (
     FORCE_LIMIT_N,
     INT_FIELD_MAX,
@@ -30,6 +23,13 @@ from telerehab.link.messages import (
     RejectReason,
 )
 from telerehab.link.receiver import LinkReceiver, ReceiverConfig
+from tests.link.malformed import (
+    RECEIVER_KINDS,
+    MalformedKind,
+    MalformedMessage,
+    expected_counts,
+    generate_malformed,
+)
 
 from .conftest import SESSION_ID, make_command, make_feedback
 

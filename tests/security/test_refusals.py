@@ -13,6 +13,8 @@ import pytest
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 
+from master.app import main as master_main
+from slave.app import main as slave_main
 from telerehab.cli import main
 from telerehab.config.link import SecurityConfig, zenoh_config_for
 from telerehab.errors import ConfigError
@@ -183,7 +185,8 @@ def test_a_side_with_a_wrong_secure_config_refuses_with_one_line(
 ) -> None:
     make, expected = CASES[name]
     role, config, args = make(pki, tmp_path)
-    code = main([role, "--config", str(config), "--duration-s", "1", *args])
+    program = master_main if role == "master" else slave_main
+    code = program(["--config", str(config), "--duration-s", "1", *args])
     captured = capsys.readouterr()
     lines = captured.err.splitlines()
     assert code == 2, captured

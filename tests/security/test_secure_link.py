@@ -19,7 +19,6 @@ from typing import Any
 
 import pytest
 import zenoh
-from teleop.procs import free_port
 
 from telerehab.config.link import zenoh_config_for
 from telerehab.link.codec import decode_command, decode_feedback, encode
@@ -27,6 +26,7 @@ from telerehab.link.keys import command_key, feedback_key
 from telerehab.link.messages import SCHEMA_VERSION, CommandMsg, FeedbackMsg
 from telerehab.link.zenoh_transport import build_zenoh_config
 from telerehab.security.pki import init_pki
+from tests.teleop.procs import free_port
 
 from .conftest import OTHER_SESSION, SESSION, Pki, secure_link
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from teleop.procs import free_port, start_side
 
 from telerehab.security.pki import init_pki
+from tests.teleop.procs import free_port, start_side
 
 pytestmark = pytest.mark.integration
 

@@ -59,7 +59,6 @@ def side_argv(role: str, config: Path, out: Path, args: Sequence[str]) -> list[s
     return [
         sys.executable,
         "-m",
-        "telerehab.cli",
         role,
         "--config",
         str(config),

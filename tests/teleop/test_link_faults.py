@@ -14,10 +14,11 @@ from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.link.codec import decode_command, decode_feedback
 from telerehab.link.keys import command_key, feedback_key
-from telerehab.link.malformed import expected_counts, generate_malformed
 from telerehab.link.messages import FeedbackFlags, RejectReason
 from telerehab.link.zenoh_transport import ZenohConfig, ZenohTransport
-from telerehab.teleop.session import build_operator, run_pair
+from telerehab.session import run_pair
+from telerehab.teleoperator.build import build_operator
+from tests.link.malformed import expected_counts, generate_malformed
 
 from .procs import StreamWatch, free_port, session_name, start_side, write_configs
 

@@ -9,7 +9,8 @@ import pytest
 
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
-from telerehab.teleop.session import build_operator, run_pair
+from telerehab.session import run_pair
+from telerehab.teleoperator.build import build_operator
 
 DT_S = 0.001
 CUT_S = (4.5, 5.3)  # session time of the cut, both ways: participant 1 opening fast

@@ -61,7 +61,8 @@ def test_realtime_tmkt_trial_over_zenoh_opens_the_drawer_and_saves_both_sides(
 def test_lockstep_over_zenoh_equals_the_one_process_run(tmp_path: Path) -> None:
     from telerehab.config.master import load_master_config
     from telerehab.config.slave import load_slave_config
-    from telerehab.teleop.session import build_operator, run_pair
+    from telerehab.session import run_pair
+    from telerehab.teleoperator.build import build_operator
 
     slave_cfg, master_cfg, _ = _pair(tmp_path, "ls")
     args = ["--duration-s", "10", "--clock", "lockstep", "--seed", "7", "--delay-ms", "15",

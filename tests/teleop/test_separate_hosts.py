@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from harness.netns import (  # type: ignore[import-not-found]
+
+from tests.harness.netns import (
     NetnsPair,
     harness_command,
     netns_pair_fixture,  # noqa: F401  (registers the netns_pair fixture)

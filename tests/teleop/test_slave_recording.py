@@ -14,7 +14,7 @@ from telerehab.data import Dataset
 from telerehab.link.codec import decode_feedback
 from telerehab.link.keys import feedback_key
 from telerehab.link.messages import FeedbackFlags
-from telerehab.teleop.session_recorder import RECORD_COLUMNS
+from telerehab.robot.recording import RECORD_COLUMNS
 
 from .procs import StreamWatch, free_port, session_name, start_side, write_configs
 

@@ -12,9 +12,9 @@ import numpy as np
 
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
-from telerehab.teleop.master_side import MasterSide
-from telerehab.teleop.session import build_operator
-from telerehab.teleop.slave_side import SlaveSide
+from telerehab.robot.side import SlaveSide
+from telerehab.teleoperator.build import build_operator
+from telerehab.teleoperator.side import MasterSide
 from telerehab.viz.live import LiveStream, master_source, slave_source
 from telerehab.viz.spec import parse_sink_spec
 

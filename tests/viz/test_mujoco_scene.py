@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-from telerehab.sim.rehab_sim import load_model
+from telerehab.robot.rehab_sim import load_model
 from telerehab.viz.mujoco_scene import MujocoScene
 from telerehab.viz.rerun_sink import time_columns
 

@@ -29,7 +29,7 @@ def test_importing_viz_and_opening_off_does_not_import_rerun() -> None:
         "import sys\n"
         "from telerehab.viz import open_sink\n"
         "open_sink('off', app_id='a', recording_id='r', role='x').close()\n"
-        "import telerehab.teleop.process\n"
+        "import telerehab.process\n"
         "print('rerun' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from teleop.procs import free_port, session_name, start_side, write_configs
+
+from tests.teleop.procs import free_port, session_name, start_side, write_configs
 
 from .rrd import read_rrd
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from telerehab.teleop.master_side import MASTER_COLUMNS
+from telerehab.teleoperator.side import MASTER_COLUMNS
 from telerehab.viz.protocol import SourceInfo
 from telerehab.viz.rerun_sink import RerunSink
 from telerehab.viz.session_logger import SessionLogger

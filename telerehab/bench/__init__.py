@@ -1,0 +1,1 @@
+"""Benchmarks behind ``telerehab bench``: figures printed beside a same-run baseline."""

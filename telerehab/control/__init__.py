@@ -1,1 +1,0 @@
-"""Slave-side control: TDE impedance, seed 002 admittance, safety layer."""

@@ -1,1 +1,0 @@
-"""The controller's model of the robot (Pinocchio)."""

@@ -1,6 +1,0 @@
-"""The therapist's haptic master: the HD2-like device model and direct force reflection."""
-
-from telerehab.haptics.hd2 import DeviceState, HapticDevice
-from telerehab.haptics.reflection import ForceReflection
-
-__all__ = ["DeviceState", "ForceReflection", "HapticDevice"]

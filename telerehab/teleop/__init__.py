@@ -1,1 +1,0 @@
-"""Teleoperation sessions: each side's per-tick logic, link ports, the loop, one-process runs."""
