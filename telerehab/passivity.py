@@ -25,7 +25,7 @@ never exceeds what went in at the other (delayed):
 Spending at most the share ΔT/τ of the energy left per tick (τ = ``energy_use_time_s`` ≥ ΔT)
 keeps E_out ≤ E_in(other) + E_tol at every tick, like the classic one-tick rule
 (references.md §3, which is the case τ = ΔT), but fades the output out smoothly instead of
-switching it on and off every tick (measured: the one-tick rule chattered at the slave).
+switching it on and off every tick (docs/design.md, "Passivity").
 
 E_tol (``energy_tolerance_j``) is the stated tolerance: the observed energy of each port,
 E_obs = E_in(other, delayed) − E_out(own), is kept ≥ −E_tol; it also keeps the controllers

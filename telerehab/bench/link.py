@@ -13,18 +13,9 @@ Every figure is measured in this run, with its baseline beside it:
   Zenoh ping-pong of the same payload size between two processes.
 
 CPU placement: the two-process lockstep run gives the slave's control thread a core of its own
-and puts everything else (the master process and every Zenoh thread of both) on another one, as
-one deploys a control loop on a small machine (``lockstep_zenoh_cpus`` says what was applied;
-nothing is pinned with fewer than two usable cores or without ``os.sched_setaffinity``). Lockstep
-is each side's compute plus the link's latency per tick, twice per pair of ticks: each side waits
-asleep in Zenoh's channel (no polling) and the slave does its next tick's kinematics while the
-master computes. The lockstep run uses Zenoh's low-latency transport (``link.network.low_latency``
-on both sides: the publishing thread writes the sample to the link itself). Measured on the
-two-core VM, same code, interleaved runs on a quiet host: this placement 4.8-5.3x, unpinned
-3.8-4.4x, each process on a core of its own (Zenoh threads with their side) 3.7-4.3x; without
-the low-latency transport 4.7-4.9x, 3.6-4.3x and 3.5-3.7x. Lockstep results do not depend on
-it; ``lockstep_zenoh_default_transport_rtf`` is the same pinned run on Zenoh's default transport,
-measured beside it. The real-time runs, the one-process run and the round trips are not pinned.
+and everything else another (``lockstep_zenoh_cpus`` says what was applied; nothing is pinned
+with fewer than two usable cores). Why, and what other placements gave: docs/design.md,
+"Lockstep over Zenoh".
 """
 
 from __future__ import annotations

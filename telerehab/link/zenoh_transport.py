@@ -265,8 +265,8 @@ class ZenohSubscription(Subscription):
         """See :meth:`Subscription.wait`.
 
         Spins on the channel, yielding the CPU between tries, for up to ``WAIT_SPIN_S`` (a
-        sample from a peer on this host or the LAN usually arrives well within it, and a sleep
-        would add 50-100 µs of wake-up latency), then polls every ``WAIT_POLL_S``.
+        sample from a nearby peer usually arrives within it; a sleep would add wake-up
+        latency), then polls every ``WAIT_POLL_S``.
         """
         check_real("Subscription.wait", "timeout_s", timeout_s, 0.0, 1e9)
         start = time.monotonic()
@@ -286,8 +286,8 @@ class ZenohSubscription(Subscription):
         """See :meth:`Subscription.wait_next`: asleep in Zenoh's channel, woken by the sample.
 
         Blocks in the channel's receive, which takes no CPU from Zenoh's threads and wakes as
-        soon as the sample is queued (measured on a two-core host, polling first, even for a
-        few ms, gained nothing: it takes the CPU Zenoh and the peer need right then). A watchdog
+        soon as the sample is queued (why not poll first: docs/design.md, "Lockstep over
+        Zenoh"). A watchdog
         thread (started on first use, checking every ``WATCHDOG_PERIOD_S``) ends a wait that
         outlasts ``timeout_s`` by interrupting the transport: after a timeout it is closed.
 

@@ -7,15 +7,8 @@ the snapshots, link statistics (every third send) and new events, as raw float64
 (:mod:`telerehab.viz.protocol`), down a pipe to ``python -m telerehab.viz.worker``, which owns
 the Rerun recording stream and does all the logging.
 
-Why a process and not only a thread: the Rerun SDK's Python side (building Arrow columns for
-``send_columns``) holds the GIL for hundreds of µs per call, and CPython hands the GIL back to
-a waiting thread only after ``sys.getswitchinterval()`` (5 ms). A 1 kHz loop sharing its
-process with that work started late: measured here on a 2-core host, on-time ticks fell from
-99.9 % to 98.9 % with the logging on a thread of the control process. The relay holds the GIL
-for a few µs per wake (slicing a table, copying eight floats); its pipe writes release it. The
-worker runs under SCHED_IDLE (nice +10 where that is refused), so it yields the cores to the
-control loops; the relay thread is started after the loop's real-time tuning and shares its
-priority, so that it is not preempted while it holds the GIL.
+The Rerun work runs in another process because the SDK holds the GIL long enough to make a 1 kHz
+loop in the same process start late (docs/design.md, "Live logging").
 """
 
 from __future__ import annotations
