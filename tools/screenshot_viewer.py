@@ -34,9 +34,12 @@ from typing import Any
 
 import numpy as np
 
+from telerehab.harness import Pair, loopback_endpoint, write_pair_configs
 from telerehab.viz.web_viewer import viewer_page_url, wait_listening
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+SIDE_STOP_WAIT_S = 60.0
+"""How long each side has after SIGTERM to stop its Rerun server and exit [s]."""
 
 
 def find_chromium() -> str | None:
@@ -205,14 +208,6 @@ def screenshot(chromium: str, url: str, out: Path, *, width: int, height: int,
         tools.close()
 
 
-def _side(role: str, config: Path, args: list[str], log: Path) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(
-        [sys.executable, "-m", role, "--config", str(config), *args],
-        stdout=log.open("wb"),
-        stderr=subprocess.STDOUT,
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/viewer.png", help="PNG to write")
@@ -233,23 +228,19 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     with tempfile.TemporaryDirectory(prefix="telerehab-shot-") as tmp:
         folder = Path(tmp)
-        link, grpc, web = free_port(), free_port(), free_port()
-        session = f"shot-{link}"
-        endpoint = f"tcp/127.0.0.1:{link}"
-        (folder / "slave.toml").write_text(
-            f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["{endpoint}"]\n')
-        (folder / "master.toml").write_text(
-            f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{endpoint}"]\n')
+        grpc, web = free_port(), free_port()
+        endpoint = loopback_endpoint()
+        configs = write_pair_configs(folder, f"shot-{endpoint.rsplit(':', 1)[1]}",
+                                     listen=[endpoint], connect=[endpoint])
         grpc_url = f"rerun+http://127.0.0.1:{grpc}/proxy"
         session_s = args.timeout_s + 120.0
         common = ["--clock", "realtime", "--duration-s", f"{session_s:.0f}"]
-        slave = _side("slave", folder / "slave.toml", [*common, "--rerun", f"serve={grpc},{web}"],
-                      folder / "slave.log")
-        master = _side("master", folder / "master.toml",
-                       [*common, "--rerun", f"connect={grpc_url}"], folder / "master.log")
+        pair = Pair(folder, configs)
         try:
+            slave = pair.start("slave", [*common, "--rerun", f"serve={grpc},{web}"])
+            pair.start("master", [*common, "--rerun", f"connect={grpc_url}"])
             if not wait_listening("127.0.0.1", web, 60.0):
-                print((folder / "slave.log").read_text(), file=sys.stderr)
+                print(slave.log_text(), file=sys.stderr)
                 print("screenshot_viewer: the web viewer did not start", file=sys.stderr)
                 return 2
             url = viewer_page_url("127.0.0.1", web, grpc_url)
@@ -261,15 +252,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"screenshot_viewer: {exc}", file=sys.stderr)
                 return 2
         finally:
-            for proc in (master, slave):
-                if proc.poll() is None:
-                    proc.send_signal(signal.SIGTERM)
-            for proc in (master, slave):
-                try:
-                    proc.wait(timeout=60)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            pair.close(term_wait_s=SIDE_STOP_WAIT_S)
     print(f"screenshot_viewer: saved {out} (3-D scene {seen.scene_px} px, plotted series "
           f"{seen.series_px} px: {'both views drawn' if seen.ok else 'NOT all views drawn'})")
     return 0 if seen.ok else 1

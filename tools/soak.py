@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -21,15 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from telerehab.harness import Pair, loopback_endpoint, write_pair_configs
+
 WARMUP_FRACTION = 0.1
 WINDOW_FRACTION = 0.1
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
 
 
 def rss_kib(pid: int) -> int | None:
@@ -43,37 +36,29 @@ def rss_kib(pid: int) -> int | None:
 
 
 def run(clock: str, duration_s: float, folder: Path, sample_s: float) -> dict[str, object]:
-    port = free_port()
-    session = f"soak-{clock}-{port}"
-    (folder / "slave.toml").write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["tcp/127.0.0.1:{port}"]\n')
-    (folder / "master.toml").write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["tcp/127.0.0.1:{port}"]\n')
-    procs = {}
-    for role in ("slave", "master"):
-        procs[role] = subprocess.Popen(
-            [sys.executable, "-m", role, "--config", str(folder / f"{role}.toml"),
-             "--clock", clock, "--duration-s", str(duration_s), "--out", str(folder / role)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    samples: dict[str, list[tuple[float, int]]] = {r: [] for r in procs}
-    t0 = time.monotonic()
-    while any(p.poll() is None for p in procs.values()):
-        for role, p in procs.items():
-            kib = rss_kib(p.pid) if p.poll() is None else None
-            if kib is not None:
-                samples[role].append((time.monotonic() - t0, kib))
-        time.sleep(sample_s)
+    endpoint = loopback_endpoint()
+    configs = write_pair_configs(folder, f"soak-{clock}-{endpoint.rsplit(':', 1)[1]}",
+                                 listen=[endpoint], connect=[endpoint])
+    samples: dict[str, list[tuple[float, int]]] = {"slave": [], "master": []}
+    with Pair(folder, configs) as pair:
+        procs = {role: pair.start(role, ["--clock", clock, "--duration-s", str(duration_s)])
+                 for role in ("slave", "master")}
+        t0 = time.monotonic()
+        while any(p.running() for p in procs.values()):
+            for role, p in procs.items():
+                kib = rss_kib(p.pid) if p.running() else None
+                if kib is not None:
+                    samples[role].append((time.monotonic() - t0, kib))
+            time.sleep(sample_s)
     out: dict[str, object] = {"clock": clock, "duration_s": duration_s}
     for role, p in procs.items():
-        text = p.communicate()[0]
         if p.returncode != 0:
-            raise SystemExit(f"{role} ({clock}) failed: {text.strip().splitlines()[-3:]}")
+            raise SystemExit(f"{role} ({clock}) failed: {p.log_text().strip().splitlines()[-3:]}")
         mem = np.array([kib for _, kib in samples[role]], dtype=float)
         times = np.array([t for t, _ in samples[role]])
         warm = mem[times >= WARMUP_FRACTION * times[-1]] if mem.size else mem
         growth = 100.0 * (warm[-1] - warm[0]) / warm[0] if warm.size >= 2 else float("nan")
-        with np.load(folder / role / f"{role}.npz") as sig:
-            wall = sig["wall_time_s"]
+        wall = p.signals()["wall_time_s"]
         n = wall.size
         w = max(10, int(WINDOW_FRACTION * n))
         period = 1e-3

@@ -20,10 +20,7 @@ with fewer than two usable cores). Why, and what other placements gave: docs/des
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -36,7 +33,7 @@ from telerehab.bench.link_rtt import run_rtt_bench
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.errors import TelerehabError
-from telerehab.link.zenoh_transport import free_loopback_port
+from telerehab.harness import Pair, loopback_endpoint, write_pair_configs
 from telerehab.robot.station import SlaveStation
 from telerehab.session import run_pair
 from telerehab.teleoperator.build import build_operator
@@ -109,68 +106,45 @@ def _two_processes(
 
     ``extra`` is added to both command lines (e.g. ``--rerun save=...``); ``name`` names the
     run's output folder (default: the clock); ``isolate_slave_loop`` = (loop core, other core)
-    pins the slave's control thread alone on the first (see the module docstring);
+    pins the slave's control thread alone on the first (docs/design.md, "Lockstep over Zenoh");
     ``low_latency`` sets Zenoh's low-latency transport on both sides (None: on in lockstep).
     """
-    port = free_loopback_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    session = f"bench-{clock}-{port}"
-    slave_cfg = folder / "slave.toml"
-    master_cfg = folder / "master.toml"
+    endpoint = loopback_endpoint()
     # Lockstep runs on Zenoh's low-latency transport, as one deploys a lockstep experiment
-    # across processes (see the module docstring); the real-time runs keep Zenoh's default.
+    # across processes (docs/design.md, "Lockstep over Zenoh"); the real-time runs keep Zenoh's
+    # default.
     if low_latency is None:
         low_latency = clock == "lockstep"
-    transport = "low_latency = true\n" if low_latency else ""
-    slave_cfg.write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["{endpoint}"]\n'
-        + transport
+    network = {"link": {"network": {"low_latency": True}}} if low_latency else {}
+    run = folder / (name or clock)
+    configs = write_pair_configs(
+        run, f"bench-{clock}-{endpoint.rsplit(':', 1)[1]}", listen=[endpoint],
+        connect=[endpoint], slave=network, master=network,
     )
-    master_cfg.write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{endpoint}"]\n'
-        + transport
-    )
-    out = folder / (name or clock)
-    common = ["--clock", clock, "--out", str(out), *extra]
-    slave_extra = duration_s + (3.0 if clock == "realtime" else 0.0)
-    argv = [sys.executable, "-m"]
-    procs = [
-        subprocess.Popen(
-            [*argv, "slave", "--config", str(slave_cfg), "--duration-s", str(slave_extra), *common],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        ),
-        subprocess.Popen(
-            [*argv, "master", "--config", str(master_cfg), "--duration-s", str(duration_s),
-             *common],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        ),
-    ]
-    isolation = (
-        None
-        if isolate_slave_loop is None
-        else _SlaveLoopIsolation(
-            [(procs[0].pid, "slave"), (procs[1].pid, "master")], *isolate_slave_loop
+    common = ["--clock", clock, *extra]
+    slave_s = duration_s + (3.0 if clock == "realtime" else 0.0)
+    timeout_s = duration_s * 20 + 120
+    with Pair(run, configs) as pair:
+        slave = pair.start("slave", ["--duration-s", str(slave_s), *common], out=run)
+        master = pair.start("master", ["--duration-s", str(duration_s), *common], out=run)
+        isolation = (
+            None
+            if isolate_slave_loop is None
+            else _SlaveLoopIsolation(
+                [(slave.pid, "slave"), (master.pid, "master")], *isolate_slave_loop
+            )
         )
-    )
-    try:
-        for proc in reversed(procs):
-            text, _ = proc.communicate(timeout=duration_s * 20 + 120)
-            if proc.returncode != 0:
-                raise TelerehabError(f"bench link: a side failed ({proc.returncode}):\n{text}")
-    finally:
-        if isolation is not None:
-            isolation.close()
-        for proc in procs:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-    return {
-        role: json.loads((out / f"{role}_stats.json").read_text()) for role in ("master", "slave")
-    }
+        try:
+            for side in (master, slave):
+                code = side.wait(timeout_s)
+                if code != 0:
+                    raise TelerehabError(
+                        f"bench link: a side failed ({code}):\n{side.log_text()}"
+                    )
+        finally:
+            if isolation is not None:
+                isolation.close()
+        return {"master": master.stats(), "slave": slave.stats()}
 
 
 def _station_alone_rtf(duration_s: float) -> tuple[float, float]:

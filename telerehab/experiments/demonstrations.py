@@ -6,8 +6,6 @@ import dataclasses
 import logging
 import math
 import signal
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -24,6 +22,7 @@ from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
 from telerehab.data.recorder import EpisodeRecorder
 from telerehab.errors import ConfigError, TransportError
 from telerehab.experiments.parallel import check_jobs, run_units
+from telerehab.harness import Pair, SideTimeoutError
 from telerehab.robot.side import SLAVE_COLUMNS, SlaveSide
 from telerehab.robot.station import SlaveStation
 from telerehab.session import run_pair
@@ -70,6 +69,8 @@ TMKT_COLUMNS: Final = (
 table (same tick) with its names prefixed ``master_``."""
 
 COLUMNS: Final[dict[Modality, tuple[str, ...]]] = {"rmkt": RMKT_COLUMNS, "tmkt": TMKT_COLUMNS}
+_CLEAN_STOP: Final = (0, -signal.SIGTERM, 128 + signal.SIGTERM)
+"""Exit statuses of a slave stopped by SIGTERM: it saved its signals (or was not yet running)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -285,7 +286,7 @@ def run_tmkt_trial_processes(
     """One real-time TMKT trial over two processes (``telerehab slave`` and ``telerehab master``).
 
     The slave starts first and serves the master when it comes; the master runs the trial for
-    ``duration_s`` and exits; the slave is then stopped (SIGINT, a clean stop). The episode is
+    ``duration_s`` and exits; the slave is then stopped (SIGTERM, a clean stop). The episode is
     the slave's rows from the first command it accepted, with the master's columns resampled
     onto the slave's wall-clock timestamps (linear interpolation; ``master_wall_time_s`` says
     when the master's row was); the patient force is computed from the drawer opening and the
@@ -299,7 +300,7 @@ def run_tmkt_trial_processes(
         trial: trial number.
         duration_s: the master's run [s].
         seed: the session seed (both sides).
-        work_dir: where the two processes write their signals.
+        work_dir: where the two processes write their signals and logs.
         reference: the participant's reference (for the ``reference_*`` columns).
         patient: the slave's patient config (for ``patient_force_n``).
         record: called with each row, in :data:`TMKT_COLUMNS` order.
@@ -311,65 +312,36 @@ def run_tmkt_trial_processes(
     Raises:
         TransportError: a process failed (its last output is in the message).
     """
-    work_dir.mkdir(parents=True, exist_ok=True)
-
-    def argv(role: str, cfg: str | None, extra: list[str]) -> list[str]:
-        base = [
-            sys.executable,
-            "-m",
-            role,
-            "--clock",
-            "realtime",
-            "--seed",
-            str(seed),
-            "--out",
-            str(work_dir / role),
-            *extra,
-        ]
-        return base + (["--config", cfg] if cfg else [])
-
-    slave = subprocess.Popen(
-        argv("slave", slave_config, []), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    try:
-        master = subprocess.run(
-            argv(
-                "master",
-                master_config,
-                [
-                    "--duration-s",
-                    str(duration_s),
-                    "--participant",
-                    str(participant),
-                    "--trial",
-                    str(trial),
-                ],
-            ),
-            capture_output=True,
-            text=True,
-            timeout=duration_s + start_timeout_s,
-            check=False,
+    common = ["--clock", "realtime", "--seed", str(seed)]
+    with Pair(work_dir) as pair:
+        slave = pair.start(
+            "slave", common, config=Path(slave_config) if slave_config else None
         )
-    except subprocess.TimeoutExpired as exc:
-        slave.kill()
-        slave.communicate()
-        raise TransportError(f"master process did not finish in {exc.timeout:.0f} s") from exc
-    finally:
-        if slave.poll() is None:
-            slave.send_signal(signal.SIGINT)
-    try:
-        slave_out, _ = slave.communicate(timeout=start_timeout_s)
-    except subprocess.TimeoutExpired:
-        slave.kill()
-        slave_out, _ = slave.communicate()
-    if master.returncode != 0 or slave.returncode not in (0, -signal.SIGINT, 130):
-        tail = (master.stderr or master.stdout or slave_out or "").strip().splitlines()[-3:]
-        raise TransportError(
-            f"TMKT trial over two processes failed (master exit {master.returncode}, slave "
-            f"exit {slave.returncode}): {' | '.join(tail)}"
+        master = pair.start(
+            "master",
+            [*common, "--duration-s", str(duration_s), "--participant", str(participant),
+             "--trial", str(trial)],
+            config=Path(master_config) if master_config else None,
         )
-    s = np.load(work_dir / "slave" / "slave.npz")
-    m = np.load(work_dir / "master" / "master.npz")
+        try:
+            master_code = master.wait(duration_s + start_timeout_s)
+        except SideTimeoutError as exc:
+            raise TransportError(
+                f"master process did not finish in {duration_s + start_timeout_s:.0f} s"
+            ) from exc
+        try:
+            slave_code: int | None = slave.stop(start_timeout_s)  # a clean stop
+        except SideTimeoutError:
+            slave_code = slave.returncode
+        if master_code != 0 or slave_code not in _CLEAN_STOP:
+            text = master.log_text() or slave.log_text()
+            tail = text.strip().splitlines()[-3:]
+            raise TransportError(
+                f"TMKT trial over two processes failed (master exit {master_code}, slave "
+                f"exit {slave_code}): {' | '.join(tail)}"
+            )
+        s = np.load(slave.out_file(".npz"))
+        m = np.load(master.out_file(".npz"))
     accepted = s["accepted"]
     first = int(np.argmax(accepted > 0)) if np.any(accepted > 0) else accepted.size
     m_wall = m["wall_time_s"]

@@ -1,33 +1,36 @@
-"""Starting real master and slave processes for the integration tests."""
+"""Real master and slave processes for the integration tests: a thin adapter on the harness.
+
+The processes run through :mod:`telerehab.harness` (configs written with the config dumper,
+output in ``<out>/<role>.log``, SIGTERM then SIGKILL); this keeps the tests' short vocabulary
+(``start_side``, ``Side.finish``) and turns a timeout into an assertion.
+"""
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-import socket
-import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
+from telerehab.harness import Child, SideTimeoutError, side_argv, write_pair_configs
+from telerehab.link.zenoh_transport import free_loopback_port
+
 T = TypeVar("T")
+STOP_WAIT_S = 10.0
+"""How long a side has after SIGTERM in a test's cleanup before it is killed [s]."""
 
 
 def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
+    """A TCP port free on 127.0.0.1 now."""
+    return free_loopback_port()
 
 
 def session_name(prefix: str) -> str:
+    """A session id no other test run uses."""
     return f"{prefix}-{uuid.uuid4().hex[:8]}"
 
 
@@ -37,72 +40,54 @@ def write_configs(
     *,
     listen: str,
     connect: str,
-    slave_extra: str = "",
-    master_extra: str = "",
+    slave: dict[str, Any] | None = None,
+    master: dict[str, Any] | None = None,
 ) -> tuple[Path, Path]:
     """A slave and a master TOML for one session (the slave listens, the master connects)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    slave = folder / "slave.toml"
-    master = folder / "master.toml"
-    slave.write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\nlisten = ["{listen}"]\n'
-        + slave_extra
+    configs = write_pair_configs(
+        folder, session, listen=[listen], connect=[connect], slave=slave, master=master
     )
-    master.write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\nconnect = ["{connect}"]\n'
-        + master_extra
-    )
-    return slave, master
-
-
-def side_argv(role: str, config: Path, out: Path, args: Sequence[str]) -> list[str]:
-    return [
-        sys.executable,
-        "-m",
-        role,
-        "--config",
-        str(config),
-        "--out",
-        str(out),
-        *args,
-    ]
+    return configs.slave_toml, configs.master_toml
 
 
 @dataclass
 class Side:
+    """One side process of a test."""
+
     role: str
-    proc: subprocess.Popen[str]
+    child: Child
     out: Path
 
+    @property
+    def proc(self) -> Any:
+        """The ``subprocess.Popen`` (for tests that kill or signal it themselves)."""
+        return self.child.proc
+
     def finish(self, timeout_s: float) -> tuple[int, str]:
+        """Wait for it to exit; (exit status, its output). AssertionError if it hangs."""
         try:
-            stdout, _ = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            stdout, _ = self.proc.communicate()
-            raise AssertionError(f"{self.role} did not finish; output:\n{stdout}") from None
-        return self.proc.returncode, stdout
+            code = self.child.wait(timeout_s)
+        except SideTimeoutError:
+            raise AssertionError(
+                f"{self.role} did not finish; output:\n{self.child.log_text()}"
+            ) from None
+        return code, self.child.log_text()
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        """Stop it if it still runs (SIGTERM, SIGKILL after a while); close its log."""
+        self.child.close(STOP_WAIT_S)
 
     def signals(self) -> dict[str, np.ndarray]:
-        with np.load(self.out / f"{self.role}.npz") as data:
-            return {name: data[name] for name in data.files}
+        """Its saved signals."""
+        return self.child.signals()
 
     def stats(self) -> dict[str, Any]:
-        result: dict[str, Any] = json.loads((self.out / f"{self.role}_stats.json").read_text())
-        return result
+        """Its saved statistics."""
+        return self.child.stats()
 
 
 def start_side(
-    role: str,
+    role: Literal["master", "slave"],
     config: Path,
     out: Path,
     args: Sequence[str],
@@ -110,15 +95,9 @@ def start_side(
     prefix: Sequence[str] = (),
 ) -> Side:
     """Start one side (optionally under a prefix such as ``ip netns exec NS``)."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [*prefix, *side_argv(role, config, out, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
-    return Side(role, proc, out)
+    argv = [*prefix, *side_argv(role, config, out, args)]
+    child = Child(role, argv, out / f"{role}.log", role=role, out=out)
+    return Side(role, child, out)
 
 
 class StreamWatch:

@@ -150,13 +150,14 @@ def test_killing_the_master_holds_the_slave_and_a_new_master_resumes(tmp_path: P
 def test_a_flood_of_malformed_commands_is_rejected_and_counted_while_a_master_runs(
     tmp_path: Path,
 ) -> None:
-    slave_cfg, master_cfg, session, endpoint = _configs(tmp_path, "flood")
+    session = session_name("flood")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     # The attacker is a peer on the path: it listens, and the master connects to it too (so it
     # sees the live commands, like an eavesdropper would), and it connects to the slave.
     spy_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    master_cfg.write_text(
-        f'[link]\nsession_id = "{session}"\n[link.network]\n'
-        f'connect = ["{endpoint}", "{spy_endpoint}"]\n'
+    slave_cfg, master_cfg = write_configs(
+        tmp_path, session, listen=endpoint, connect=endpoint,
+        master={"link": {"network": {"connect": [endpoint, spy_endpoint]}}},
     )
     attacker = ZenohTransport(
         ZenohConfig(
