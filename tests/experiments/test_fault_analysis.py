@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from telerehab.experiments import fault_analysis as fa
+from telerehab.experiments.faults import verdict as fa
 
 DT_S = 0.001
 LIMITS = fa.Limits(
@@ -148,3 +148,10 @@ def test_the_master_link_down_time_per_feedback_gap() -> None:
     assert fa.master_link_down_s(master, 0.05, DT_S) == pytest.approx(0.051)
     master["link_up"][551:600] = 1.0  # a master that kept rendering stale feedback
     assert fa.master_link_down_s(master, 0.05, DT_S) == float("inf")
+
+
+def test_the_watchdog_margins_are_half_a_tick_clear_of_the_ticks_it_may_fire_on() -> None:
+    margins = fa.watchdog_margins(0.05, DT_S)
+    assert margins.hold_needed_gap_s == pytest.approx(0.0515)
+    assert margins.expired_age_s == pytest.approx(0.0495)
+    assert margins.master_gap_s == pytest.approx(0.0505)

@@ -12,13 +12,8 @@ import pytest
 from telerehab.config.master import load_master_config
 from telerehab.config.slave import load_slave_config
 from telerehab.errors import ConfigError
-from telerehab.experiments.faults import (
-    FAULTS,
-    FaultsConfig,
-    _LiveSession,
-    injection,
-    parse_faults,
-)
+from telerehab.experiments.faults import FAULTS, FaultsConfig, injection, parse_faults
+from telerehab.experiments.faults.live import LiveSession
 
 ROW_KEYS = {
     "fault",
@@ -52,7 +47,7 @@ def test_flapping_windows_are_200_ms_down_300_ms_up() -> None:
 def test_each_scheduled_fault_writes_configs_both_sides_load(tmp_path: Path, fault: str) -> None:
     cfg = FaultsConfig()
     inj = injection(fault, cfg)  # type: ignore[arg-type]
-    session = _LiveSession(
+    session = LiveSession(
         tmp_path, fault, cfg, impairment=inj.impairment,  # type: ignore[arg-type]
         slave_clock=inj.slave_clock,
     )
@@ -75,7 +70,7 @@ def test_each_scheduled_fault_writes_configs_both_sides_load(tmp_path: Path, fau
 
 
 def test_the_router_topology_makes_both_sides_clients(tmp_path: Path) -> None:
-    session = _LiveSession(tmp_path, "router_restart", FaultsConfig(), router=True)
+    session = LiveSession(tmp_path, "router_restart", FaultsConfig(), router=True)
     slave = load_slave_config(session.slave_toml)
     master = load_master_config(session.master_toml)
     assert slave.link.network.mode == master.link.network.mode == "client"
