@@ -11,7 +11,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from telerehab.learning.encodings import state_based
-from telerehab.learning.gmm import GaussianMixtureModel, fit_gmm_detailed
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
+from telerehab.learning.gmm_fit import fit_gmm_detailed
 from telerehab.learning.gmr import GMR
 from telerehab.learning.synthetic import minimum_jerk_demos
 

@@ -8,19 +8,17 @@ from telerehab.learning.ellipse import (
 )
 from telerehab.learning.encodings import EncodedDemos, state_based, time_based
 from telerehab.learning.errors import InvalidModelError, QueryError, TrainingDataError
-from telerehab.learning.gmm import (
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
+from telerehab.learning.gmm_fit import GMMFit, fit_gmm, fit_gmm_detailed
+from telerehab.learning.gmr import GMR
+from telerehab.learning.model_io import FORMAT_NAME, FORMAT_VERSION, load_gmm, save_gmm
+from telerehab.learning.model_selection import (
     ComponentSelection,
-    GaussianMixtureModel,
-    GMMFit,
     SelectionCriterion,
     bic,
-    fit_gmm,
-    fit_gmm_detailed,
     n_free_parameters,
     select_n_components,
 )
-from telerehab.learning.gmr import GMR
-from telerehab.learning.model_io import FORMAT_NAME, FORMAT_VERSION, load_gmm, save_gmm
 from telerehab.learning.stable_velocity_policy import StableBlendConfig, StableVelocityPolicy
 
 __all__ = [

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from telerehab.errors import ConfigError
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 
 EllipseScaling = Literal["coverage", "mahalanobis"]
 

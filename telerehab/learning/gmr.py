@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from telerehab.errors import ConfigError
 from telerehab.learning._logsumexp import normalise_log_weights
 from telerehab.learning.errors import QueryError
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 
 _LOG_2PI = math.log(2.0 * math.pi)
 _CHUNK = 16384  # queries per vectorised block: bounds temporaries to K × 16384 × D doubles
@@ -36,8 +36,8 @@ class GMR:
       Σ(x) = Σ_k h_k (Σ'_k + m_k m_kᵀ) − m mᵀ = Σ_k h_k (Σ'_k + (m_k − m)(m_k − m)ᵀ);
       the centred second form is the one evaluated (no cancellation).
 
-    This is the full conditional covariance of the mixture; seed 000's eq. (4), Σ_k h_k² Σ'_k,
-    is the covariance of a weighted sum of independent Gaussians, not of the conditional.
+    This is the full conditional covariance of the mixture (why not seed 000's eq. (4):
+    ``docs/learning.md``).
 
     All per-component constants are computed once here. The object is immutable.
 

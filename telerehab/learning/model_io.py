@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from telerehab.errors import ModelFileError
 from telerehab.learning.errors import InvalidModelError
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 
 FORMAT_NAME = "telerehab.gmm"
 FORMAT_VERSION = 1

@@ -27,9 +27,11 @@ from telerehab import __version__
 from telerehab.errors import ConfigError, ModelFileError
 from telerehab.learning.encodings import state_based, time_based
 from telerehab.learning.errors import TrainingDataError
-from telerehab.learning.gmm import GaussianMixtureModel, fit_gmm, select_n_components
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
+from telerehab.learning.gmm_fit import fit_gmm
 from telerehab.learning.gmr import GMR
 from telerehab.learning.model_io import load_gmm, save_gmm
+from telerehab.learning.model_selection import select_n_components
 from telerehab.learning.stable_velocity_policy import StableBlendConfig, StableVelocityPolicy
 
 F64 = NDArray[np.float64]

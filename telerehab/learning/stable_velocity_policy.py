@@ -62,21 +62,7 @@ class StableVelocityPolicy:
     Claim: x_g is the only equilibrium, sign v(x) = sign(x_g − x) everywhere, and ẋ = v(x)
     converges to x_g monotonically (never crossing it) from any start.
 
-    Proof. For d < 0, w = k d < 0. For d > 0, w ≥ v_min t > 0. w(0) = 0 from both sides, so
-    w(d) = 0 iff d = 0 and sign w = sign d, i.e. sign v = s·sign d = sign(x_g − x). Along
-    solutions ḋ = −s ẋ = −w(d). Take V = (x − x_g)² = d²: V̇ = 2 d ḋ = −2 d w(d) < 0 for d ≠ 0,
-    so V decreases strictly and, since V is radially unbounded and V̇ < 0 off the goal, d → 0
-    (Lyapunov). w is Lipschitz (α is C¹, g is the max of 0 and a smooth function, max and
-    products of Lipschitz functions are Lipschitz on bounded sets), so solutions are unique;
-    d = 0 is itself a solution, hence no other solution reaches it in finite time: d(t) keeps
-    its initial sign and |d(t)| decreases monotonically — no overshoot. Near the goal
-    w ≥ (1 − α) k d with α → 0, so the final approach is exponential at rate → k (at least
-    v_min/δ where the floor is active). ∎
-
-    Sampled at step Δt (the control loop), d⁺ = d − Δt w(d) keeps the sign of d and shrinks
-    |d| whenever Δt·w(d)/d < 1, which holds for Δt < 1/(k + (3 g_max + v_min)/δ) with g_max the
-    largest clipped GMR speed within δ of the goal (α ≤ 3 d/δ for d ≤ δ): hundreds of ms for
-    drawer-like motions, far above the 1 ms tick.
+    The proof and the bound on the control step: ``docs/learning.md``.
 
     Args:
         gmr: a 1-D in (position [m]) / 1-D out (velocity [m/s]) regression.

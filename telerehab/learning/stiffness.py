@@ -11,18 +11,9 @@ done per axis (no cross-axis coupling, as in the paper), once on the assisted de
 (eq. 5) and the robot reproduces f_T(x) = Σ_i w_i(x) K_Ti (x_f − x) (eq. 6). That is the
 ``plain`` method.
 
-Its weak point (seed 002, section IV): along a component the lever arm x_f − x shrinks towards
-the goal, so a component near the goal has to explain a finite force with a small lever arm and
-gets a very large K, which it then applies over its whole (wide) region. The ``affine`` method
-fixes that at the root: each component fits a local spring with its own offset,
-
-    F ≈ K_i (x_f − x) + c_i     (WLS on [X, 1]),
-
-so a force that does not vanish at the goal costs an offset, not a huge stiffness. K_A and K_NA
-(and their offsets) are fitted this way, K_T = K_A − K_NA, c_T = c_A − c_NA, and physically:
-the therapist assists, so K_T is clipped to >= 0, and the reproduced force is bounded by the
-slave's force limit. The ridge term ``ridge_rel`` keeps a component that saw almost no lever arm
-from producing an unbounded K.
+The ``affine`` method fits each component a local spring with its own offset,
+F ≈ K_i (x_f − x) + c_i, clips K_T to >= 0 and bounds the reproduced force by the slave's
+force limit; why: ``docs/learning.md``.
 """
 
 from __future__ import annotations
@@ -41,7 +32,8 @@ from numpy.typing import NDArray
 from telerehab import __version__
 from telerehab.errors import ConfigError, ModelFileError
 from telerehab.learning.errors import TrainingDataError
-from telerehab.learning.gmm import GaussianMixtureModel, component_log_densities, fit_gmm
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel, component_log_densities
+from telerehab.learning.gmm_fit import fit_gmm
 from telerehab.learning.model_io import load_gmm, save_gmm
 
 F64 = NDArray[np.float64]

@@ -5,7 +5,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 
 RandomModel = Callable[[int, int], GaussianMixtureModel]
 

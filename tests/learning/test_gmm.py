@@ -4,14 +4,9 @@ from scipy.stats import multivariate_normal
 
 from telerehab.errors import ConfigError, ModelFileError
 from telerehab.learning.errors import InvalidModelError, TrainingDataError
-from telerehab.learning.gmm import (
-    GaussianMixtureModel,
-    bic,
-    fit_gmm,
-    fit_gmm_detailed,
-    n_free_parameters,
-    select_n_components,
-)
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
+from telerehab.learning.gmm_fit import fit_gmm, fit_gmm_detailed
+from telerehab.learning.model_selection import bic, n_free_parameters, select_n_components
 
 from .conftest import RandomModel, sample_mixture
 

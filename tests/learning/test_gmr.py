@@ -6,7 +6,7 @@ from scipy.stats import multivariate_normal
 
 from telerehab.errors import ConfigError
 from telerehab.learning.errors import QueryError
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 from telerehab.learning.gmr import GMR
 
 from .conftest import RandomModel, sample_mixture

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from telerehab.errors import ModelFileError
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 from telerehab.learning.model_io import FORMAT_NAME, FORMAT_VERSION, load_gmm, save_gmm
 
 from .conftest import RandomModel

@@ -4,7 +4,7 @@ import pytest
 from telerehab.errors import ConfigError
 from telerehab.learning.encodings import state_based
 from telerehab.learning.errors import QueryError, TrainingDataError
-from telerehab.learning.gmm import fit_gmm
+from telerehab.learning.gmm_fit import fit_gmm
 from telerehab.learning.gmr import GMR
 from telerehab.learning.stable_velocity_policy import StableBlendConfig, StableVelocityPolicy
 from telerehab.learning.synthetic import SyntheticDemos, minimum_jerk_demos

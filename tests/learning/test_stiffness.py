@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from telerehab.errors import ModelFileError
-from telerehab.learning.gmm import GaussianMixtureModel
+from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 from telerehab.learning.stiffness import (
     ForceDemo,
     StiffnessConfig,
