@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from telerehab.errors import ConfigError
 from telerehab.learning.encodings import state_based
 from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 from telerehab.learning.gmm_fit import fit_gmm_detailed
@@ -111,7 +112,17 @@ def run_gmr_bench(
 
     Returns:
         The figures, JSON-serialisable.
+
+    Raises:
+        ConfigError: scikit-learn (the ``bench`` extra) is not installed.
     """
+    try:  # an optional dependency of the benchmark only, so imported here
+        mixture = importlib.import_module("sklearn.mixture")
+    except ImportError:
+        raise ConfigError(
+            "the GMR benchmark compares against scikit-learn, which is not installed: "
+            "pip install -e '.[bench]'"
+        ) from None
     rng = np.random.default_rng(seed)
     data = _bench_data(rng, n_fit_points)
 
@@ -121,17 +132,10 @@ def run_gmr_bench(
     )
     fit_s = time.perf_counter() - t0
 
-    sk_fit_s: float | None = None
-    sk_ll: float | None = None
-    try:
-        mixture = importlib.import_module("sklearn.mixture")
-    except ImportError:
-        pass
-    else:
-        t0 = time.perf_counter()
-        sk = mixture.GaussianMixture(n_components, random_state=seed).fit(data)
-        sk_fit_s = time.perf_counter() - t0
-        sk_ll = float(sk.score(data))
+    t0 = time.perf_counter()
+    sk = mixture.GaussianMixture(n_components, random_state=seed).fit(data)
+    sk_fit_s = time.perf_counter() - t0
+    sk_ll = float(sk.score(data))
 
     model = fit.model
     gmr = GMR.from_names(model, ["position"], ["velocity"])
@@ -163,7 +167,7 @@ def run_gmr_bench(
         "fit_em_steps": fit.n_iter,
         "fit_converged": fit.converged,
         "fit_mean_log_likelihood": round(fit.mean_log_likelihood, 6),
-        "sklearn_fit_s": None if sk_fit_s is None else round(sk_fit_s, 3),
-        "sklearn_mean_log_likelihood": None if sk_ll is None else round(sk_ll, 6),
+        "sklearn_fit_s": round(sk_fit_s, 3),
+        "sklearn_mean_log_likelihood": round(sk_ll, 6),
         "targets_met": bool(met),
     }
