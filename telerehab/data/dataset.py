@@ -1,183 +1,55 @@
 """Dataset: a folder of episodes with an index, crash-safe recording, recovery and checks.
 
-Design (the format itself is described in :mod:`telerehab.data`):
-
-* **The episode folders are the truth, ``index.json`` is derived.** Two files cannot be
-  replaced atomically together, so every state change writes the episode's ``meta.json`` first
-  (tmp + fsync + rename + directory fsync) and then rewrites ``index.json`` the same way, from
-  the folders. A kill between the two leaves an index one change behind, which
-  :meth:`Dataset.open` reconciles and :meth:`Dataset.check` reports; it can never leave a torn
-  file or an index entry without its folder.
-* **An episode appears atomically.** It is assembled in ``episodes/.<id>.staging/`` (empty
-  ``signals.f64`` + ``meta.json`` with status ``recording``) and renamed into place, so an
-  ``episodes/<id>/`` folder always has a ``meta.json``.
-* **Liveness by ``flock``.** The recorder holds an exclusive ``flock`` on its ``signals.f64``
-  for the whole episode. The kernel drops it when the process dies, even by SIGKILL, so
-  recovery can tell a dead recorder from a live one (another process, or this one, may open
-  the dataset while a recording runs) without PID files or timeouts. Structural changes (new
-  episode id, meta + index writes, recovery) hold ``dataset.lock`` exclusively for a few
-  milliseconds; recorders of different episodes may run concurrently.
-* **Raw rows while recording, one ``.npz`` when done.** Appending fixed-size chunks of
-  float64 rows to a header-less file is the cheapest durable write and can be cut anywhere:
-  recovery keeps the whole rows whose time column is finite and strictly increasing. The
-  finished episode is a single ``signals.npz`` (one array per column) whose size and SHA-256
-  are in ``meta.json``, so truncation and bit flips are detected on every load.
-* **The control loop never waits for the disk.** Chunks are written and fsync'd by a writer
-  thread (see :mod:`telerehab.data.recorder`); fsync takes 0.1–20 ms depending on the disk,
-  longer than a 1 kHz tick.
-* **Recovery never touches a finished episode's data.** It converts a dead ``recording``
-  episode to ``recovered`` (or ``incomplete`` if no row survived), removes temporary files and
-  staging folders of dead writers, deletes a ``signals.f64`` left beside a finished
-  ``signals.npz``, and rewrites a stale index.
-
-POSIX only (``fcntl.flock``); use a local filesystem (``flock`` over NFS is unreliable).
+The episode folders are the truth and ``index.json`` is derived; every change writes the
+episode's ``meta.json`` first, then the index, each atomically, so a kill never leaves a torn
+file. The format and the design of its crash safety: ``docs/data.md``. POSIX only
+(``fcntl.flock``); use a local filesystem.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 import shutil
 import time
-from collections.abc import Iterator
 from contextlib import AbstractContextManager
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any
 
 from telerehab import __version__
-from telerehab.data._fs import (
-    atomic_write_json,
-    folder_lock,
-    fsync_dir,
-    remove_tmp_files,
-    try_lock_exclusive,
-)
-from telerehab.data.episode import (
-    DATA_FILE,
-    META_FILE,
-    RAW_FILE,
-    Episode,
-    read_raw,
-    read_signals,
-    valid_prefix,
-    write_signals,
+from telerehab.data._fs import atomic_write_json, folder_lock, fsync_dir, try_lock_exclusive
+from telerehab.data.check import Problem, check_dataset
+from telerehab.data.episode import META_FILE, RAW_FILE, Episode, read_signals
+from telerehab.data.layout import (
+    DATASET_FILE,
+    DATASET_FORMAT,
+    EPISODES_DIR,
+    FORMAT_VERSION,
+    INDEX_FILE,
+    LOCK_FILE,
+    STAGING_SUFFIX,
+    check_dataset_json,
+    episode_folders,
+    index_entry,
+    index_json,
+    read_index,
+    read_info,
+    write_index,
 )
 from telerehab.data.meta import (
     LOADABLE,
     EpisodeInfo,
     EpisodeMeta,
-    info_from_json,
     info_to_json,
     is_episode_id,
     validate_columns,
 )
 from telerehab.data.recorder import DEFAULT_FLUSH_INTERVAL_S, DEFAULT_N_BUFFERS, EpisodeRecorder
+from telerehab.data.recovery import recover_dataset
 from telerehab.errors import DatasetError
 
 log = logging.getLogger(__name__)
-
-DATASET_FILE: Final = "dataset.json"
-INDEX_FILE: Final = "index.json"
-LOCK_FILE: Final = "dataset.lock"
-EPISODES_DIR: Final = "episodes"
-STAGING_SUFFIX: Final = ".staging"
-DATASET_FORMAT: Final = "telerehab.dataset"
-INDEX_FORMAT: Final = "telerehab.dataset.index"
-FORMAT_VERSION: Final = 1
-INDEX_FIELDS: Final = (
-    "episode_id",
-    "status",
-    "participant",
-    "modality",
-    "trial",
-    "rows",
-    "duration_s",
-    "start_wall_time_s",
-    "sha256",
-)
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One inconsistency found by :meth:`Dataset.check`.
-
-    Attributes:
-        path: the file (or folder) at fault.
-        message: what is wrong with it.
-    """
-
-    path: Path
-    message: str
-
-    def __str__(self) -> str:
-        return f"{self.path}: {self.message}"
-
-
-def _problem(exc: DatasetError, *paths: Path) -> Problem:
-    """A Problem from an error whose message starts with one of ``paths``."""
-    text = str(exc)
-    for p in paths:
-        if text.startswith(f"{p}: "):
-            return Problem(p, text[len(str(p)) + 2 :])
-    return Problem(paths[0], text)
-
-
-def index_entry(info: EpisodeInfo) -> dict[str, Any]:
-    """The summary of one episode that ``index.json`` lists (keys :data:`INDEX_FIELDS`)."""
-    return {
-        "episode_id": info.episode_id,
-        "status": info.status,
-        "participant": info.meta.participant,
-        "modality": info.meta.modality,
-        "trial": info.meta.trial,
-        "rows": info.rows,
-        "duration_s": info.duration_s,
-        "start_wall_time_s": info.start_wall_time_s,
-        "sha256": info.sha256,
-    }
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: missing") from None
-    except (OSError, UnicodeError) as exc:
-        raise DatasetError(f"{path}: cannot read: {exc}") from exc
-    try:
-        return json.loads(text)
-    except ValueError as exc:
-        raise DatasetError(f"{path}: not valid JSON ({exc})") from exc
-
-
-def read_info(folder: Path) -> EpisodeInfo:
-    """Read and validate ``<folder>/meta.json``.
-
-    Raises:
-        DatasetError: missing, not JSON, invalid, or naming another episode than its folder.
-    """
-    path = folder / META_FILE
-    info = info_from_json(_read_json(path), path)
-    if info.episode_id != folder.name:
-        raise DatasetError(
-            f"{path}: episode_id {info.episode_id!r} does not match its folder {folder.name!r}"
-        )
-    return info
-
-
-def _is_live(folder: Path) -> bool:
-    """Whether a recorder holds the ``flock`` on ``<folder>/signals.f64``."""
-    try:
-        fd = os.open(folder / RAW_FILE, os.O_RDONLY)
-    except FileNotFoundError:
-        return False
-    try:
-        return not try_lock_exclusive(fd)
-    finally:
-        os.close(fd)
 
 
 class Dataset:
@@ -242,7 +114,7 @@ class Dataset:
         try:
             (root / EPISODES_DIR).mkdir(parents=True, exist_ok=True)
             (root / LOCK_FILE).touch()
-            atomic_write_json(root / INDEX_FILE, _index_json([]))
+            atomic_write_json(root / INDEX_FILE, index_json([]))
             atomic_write_json(  # last: its presence makes the folder a dataset
                 root / DATASET_FILE,
                 {
@@ -277,14 +149,14 @@ class Dataset:
         root = Path(path)
         if not root.is_dir():
             raise DatasetError(f"{root}: no such dataset folder")
-        _check_dataset_json(root / DATASET_FILE)
+        check_dataset_json(root / DATASET_FILE)
         if not (root / EPISODES_DIR).is_dir():
             raise DatasetError(f"{root / EPISODES_DIR}: missing (every dataset has this folder)")
         dataset = cls(root)
         if recover:
             try:
                 with dataset._lock(exclusive=True):
-                    dataset.repairs = tuple(dataset._recover())
+                    dataset.repairs = tuple(recover_dataset(root))
             except OSError as exc:
                 raise DatasetError(f"{root}: cannot recover: {exc}") from exc
             for line in dataset.repairs:
@@ -294,8 +166,7 @@ class Dataset:
     # -- reading ------------------------------------------------------------------------------
 
     def _episode_folders(self) -> list[Path]:
-        folders = [p for p in self.episodes_dir.iterdir() if is_episode_id(p.name) and p.is_dir()]
-        return sorted(folders, key=lambda p: int(p.name))
+        return episode_folders(self.episodes_dir)
 
     def episode_ids(self) -> list[str]:
         """Ids of every episode folder, in order."""
@@ -348,7 +219,6 @@ class Dataset:
                 f"only {' and '.join(LOADABLE)} episodes have data to load"
             )
         return Episode(info, read_signals(folder, info))
-
     def check(self) -> list[Problem]:
         """Every inconsistency, without modifying anything (one Problem per file and fault).
 
@@ -358,65 +228,7 @@ class Dataset:
         folders. Live recordings, ``incomplete`` episodes and writers' temporary files (names
         starting with a dot) are not problems.
         """
-        problems: list[Problem] = []
-        try:
-            _check_dataset_json(self.root / DATASET_FILE)
-        except DatasetError as exc:
-            problems.append(_problem(exc, self.root / DATASET_FILE))
-        if not self.episodes_dir.is_dir():
-            return [*problems, Problem(self.episodes_dir, "missing")]
-        with self._lock(exclusive=False):
-            for entry in sorted(self.episodes_dir.iterdir()):
-                if entry.name.startswith("."):
-                    continue  # a writer's temporary file or staging folder (open() cleans up)
-                if not (is_episode_id(entry.name) and entry.is_dir()):
-                    problems.append(Problem(entry, "unexpected entry (not an episode folder)"))
-            derived: list[dict[str, Any]] = []
-            for folder in self._episode_folders():
-                try:
-                    info = read_info(folder)
-                except DatasetError as exc:
-                    problems.append(_problem(exc, folder / META_FILE))
-                    continue
-                derived.append(index_entry(info))
-                if info.status == "recording" and not _is_live(folder):
-                    problems.append(
-                        Problem(folder / META_FILE, "left 'recording' by a recorder that is no "
-                                "longer running (open the dataset to recover it)")
-                    )
-                elif info.status in LOADABLE:
-                    try:
-                        read_signals(folder, info)
-                    except DatasetError as exc:
-                        problems.append(_problem(exc, folder / DATA_FILE, folder / META_FILE))
-            problems.extend(self._index_problems(derived))
-        return problems
-
-    def _index_problems(self, derived: list[dict[str, Any]]) -> list[Problem]:
-        path = self.root / INDEX_FILE
-        try:
-            stored = _read_index(path)
-        except DatasetError as exc:
-            return [_problem(exc, path)]
-        problems = []
-        by_id = {e["episode_id"]: e for e in stored}
-        for entry in derived:
-            eid = entry["episode_id"]
-            old = by_id.pop(eid, None)
-            if old is None:
-                problems.append(Problem(path, f"episode {eid} is missing from the index"))
-                continue
-            for key in INDEX_FIELDS:
-                if old.get(key) != entry[key]:
-                    problems.append(
-                        Problem(path, f"episode {eid}: {key} is {old.get(key)!r}, "
-                                f"its meta.json says {entry[key]!r}")
-                    )
-        for eid in by_id:
-            problems.append(
-                Problem(path, f"lists episode {eid}, which has no valid episodes/{eid}/meta.json")
-            )
-        return problems
+        return check_dataset(self.root)
 
     # -- writing ------------------------------------------------------------------------------
 
@@ -530,7 +342,7 @@ class Dataset:
         from the folders instead.
         """
         try:
-            entries = _read_index(self.root / INDEX_FILE)
+            entries = read_index(self.root / INDEX_FILE)
         except DatasetError as exc:
             log.warning("%s; rebuilding it from the episode folders", exc)
             self._write_index()
@@ -538,21 +350,9 @@ class Dataset:
         entries = [e for e in entries if e["episode_id"] != info.episode_id]
         entries.append(index_entry(info))
         entries.sort(key=lambda e: (len(e["episode_id"]), e["episode_id"]))
-        atomic_write_json(self.root / INDEX_FILE, _index_json(entries))
-
-    def _derived_index(self) -> list[dict[str, Any]]:
-        entries = []
-        for folder in self._episode_folders():
-            try:
-                entries.append(index_entry(read_info(folder)))
-            except DatasetError as exc:  # reported by check(); the index lists valid episodes
-                log.warning("index leaves out %s: %s", folder.name, exc)
-        return entries
-
+        atomic_write_json(self.root / INDEX_FILE, index_json(entries))
     def _write_index(self) -> list[dict[str, Any]]:
-        entries = self._derived_index()
-        atomic_write_json(self.root / INDEX_FILE, _index_json(entries))
-        return entries
+        return write_index(self.root)
 
     def rebuild_index(self) -> None:
         """Rewrite ``index.json`` from the episode folders.
@@ -565,115 +365,3 @@ class Dataset:
                 self._write_index()
         except OSError as exc:
             raise DatasetError(f"{self.root / INDEX_FILE}: cannot write: {exc}") from exc
-
-    # -- recovery -----------------------------------------------------------------------------
-
-    def _recover(self) -> Iterator[str]:
-        """Repair what dead writers left; yield one sentence per repair (dataset lock held)."""
-        try:
-            stale = _read_index(self.root / INDEX_FILE) != self._derived_index()
-            why = "it was behind the episode folders"
-        except DatasetError as exc:
-            stale, why = True, str(exc)
-        changed = False
-        for p in remove_tmp_files(self.root):
-            yield f"removed temporary file {p.name}"
-        for entry in self.episodes_dir.iterdir():
-            if entry.name.endswith(STAGING_SUFFIX) and entry.is_dir():
-                shutil.rmtree(entry)
-                yield f"removed {entry.name} (a recorder was killed while starting an episode)"
-        for folder in self._episode_folders():
-            try:
-                info = read_info(folder)
-            except DatasetError:
-                continue  # never guess: check() reports it
-            if info.status == "recording":
-                line = self._recover_episode(folder, info)
-                if line:
-                    changed = True
-                    yield line
-            elif info.status in LOADABLE and (folder / RAW_FILE).exists() and not _is_live(folder):
-                (folder / RAW_FILE).unlink(missing_ok=True)  # finished; the npz is the record
-                fsync_dir(folder)
-                yield f"episode {info.episode_id}: removed the leftover {RAW_FILE}"
-        if stale or changed:
-            self._write_index()
-        if stale:
-            yield f"rewrote {INDEX_FILE} ({why})"
-
-    def _recover_episode(self, folder: Path, info: EpisodeInfo) -> str | None:
-        """Recover one episode left ``recording``; None if its recorder is alive."""
-        raw = folder / RAW_FILE
-        try:
-            fd = os.open(raw, os.O_RDONLY)
-        except FileNotFoundError:
-            fd = -1
-        try:
-            if fd >= 0 and not try_lock_exclusive(fd):
-                return None  # a live recorder
-            remove_tmp_files(folder)
-            now = time.time()
-            if fd < 0:
-                reason = f"recorder stopped before finishing and {RAW_FILE} is missing"
-                atomic_write_json(folder / META_FILE, info_to_json(info.replace(
-                    status="incomplete", rows=0, reason=reason, end_wall_time_s=now)))
-                return f"episode {info.episode_id}: marked incomplete ({reason})"
-            table, size = read_raw(raw, len(info.columns))
-            n = valid_prefix(table[:, info.columns.index(info.time_column)])
-            if n == 0:
-                reason = (f"recorder stopped before finishing; no usable row in {RAW_FILE} "
-                          f"({size} bytes)")
-                atomic_write_json(folder / META_FILE, info_to_json(info.replace(
-                    status="incomplete", rows=0, reason=reason, end_wall_time_s=now)))
-                return f"episode {info.episode_id}: marked incomplete ({reason})"
-            reason = (f"recorder stopped before finishing (killed?); kept {n} whole rows with "
-                      f"valid timestamps of {size} bytes in {RAW_FILE}")
-            recovered = write_signals(folder, info, table[:n]).replace(
-                status="recovered", reason=reason, end_wall_time_s=now)
-            atomic_write_json(folder / META_FILE, info_to_json(recovered))
-            raw.unlink()
-            fsync_dir(folder)
-            return f"episode {info.episode_id}: recovered {n} rows ({reason})"
-        finally:
-            if fd >= 0:
-                os.close(fd)
-
-
-def _index_json(entries: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"format": INDEX_FORMAT, "format_version": FORMAT_VERSION, "episodes": entries}
-
-
-def _read_index(path: Path) -> list[dict[str, Any]]:
-    """The entries of ``index.json``.
-
-    Raises:
-        DatasetError: missing, not JSON, wrong format or version, malformed entries.
-    """
-    obj = _read_json(path)
-    if not isinstance(obj, dict) or obj.get("format") != INDEX_FORMAT:
-        raise DatasetError(f"{path}: not a {INDEX_FORMAT} file (field 'format')")
-    if obj.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(
-            f"{path}: format_version {obj.get('format_version')!r} is not supported "
-            f"(supported: {FORMAT_VERSION})"
-        )
-    entries = obj.get("episodes")
-    if not isinstance(entries, list) or not all(
-        isinstance(e, dict) and isinstance(e.get("episode_id"), str) for e in entries
-    ):
-        raise DatasetError(f"{path}: field 'episodes' must be a list of objects with episode_id")
-    result: list[dict[str, Any]] = entries
-    return result
-
-
-def _check_dataset_json(path: Path) -> None:
-    if not path.exists():
-        raise DatasetError(f"{path}: missing, so {path.parent} is not a telerehab dataset")
-    obj = _read_json(path)
-    if not isinstance(obj, dict) or obj.get("format") != DATASET_FORMAT:
-        raise DatasetError(f"{path}: not a {DATASET_FORMAT} file (field 'format')")
-    if obj.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(
-            f"{path}: format_version {obj.get('format_version')!r} is not supported "
-            f"(supported: {FORMAT_VERSION})"
-        )
