@@ -9,17 +9,15 @@ import sys
 import numpy as np
 import pytest
 
-from telerehab.bench.link_rtt import (
-    EXIT_TIMEOUT_S,
-    START_TIMEOUT_S,
-    RttStats,
-    link_command_bytes,
+from telerehab.bench.link_rtt import run_rtt_bench
+from telerehab.bench.ping_pong import (
     measure_link_rtt,
     measure_raw_zenoh_rtt,
     ping_pong_link,
     ping_pong_raw_zenoh,
-    run_rtt_bench,
 )
+from telerehab.bench.rtt_protocol import EXIT_TIMEOUT_S, START_TIMEOUT_S, link_command_bytes
+from telerehab.bench.rtt_stats import RttStats
 from telerehab.errors import ConfigError
 
 N_SAMPLES = 200
