@@ -226,7 +226,8 @@ def _floats(text: str, what: str) -> tuple[float, ...]:
 
 def run_sweep(args: argparse.Namespace) -> int:
     """Run the delay sweep with a progress bar; print the verdicts and where the results are."""
-    from telerehab.experiments.delay_sweep import SweepConfig, run_delay_sweep
+    from telerehab.experiments.delay_sweep import run_delay_sweep
+    from telerehab.experiments.sweep_config import SweepConfig
 
     mcfg, scfg = _configs(args)
     modes = tuple(m.strip() for m in args.passivity.split(",") if m.strip())
