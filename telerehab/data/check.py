@@ -94,6 +94,7 @@ def check_dataset(root: Path) -> list[Problem]:
         problems.extend(_index_problems(root / INDEX_FILE, derived))
     return problems
 
+
 def _index_problems(path: Path, derived: list[dict[str, Any]]) -> list[Problem]:
     """Where ``index.json`` at ``path`` disagrees with the entries the folders imply."""
     try:

@@ -40,6 +40,7 @@ INDEX_FIELDS: Final = (
     "sha256",
 )
 
+
 def index_entry(info: EpisodeInfo) -> dict[str, Any]:
     """The summary of one episode that ``index.json`` lists (keys :data:`INDEX_FIELDS`)."""
     return {
@@ -53,6 +54,7 @@ def index_entry(info: EpisodeInfo) -> dict[str, Any]:
         "start_wall_time_s": info.start_wall_time_s,
         "sha256": info.sha256,
     }
+
 
 def read_json(path: Path) -> Any:
     """The JSON value in ``path``.
@@ -71,6 +73,7 @@ def read_json(path: Path) -> Any:
     except ValueError as exc:
         raise DatasetError(f"{path}: not valid JSON ({exc})") from exc
 
+
 def read_info(folder: Path) -> EpisodeInfo:
     """Read and validate ``<folder>/meta.json``.
 
@@ -85,6 +88,7 @@ def read_info(folder: Path) -> EpisodeInfo:
         )
     return info
 
+
 def is_live(folder: Path) -> bool:
     """Whether a recorder holds the ``flock`` on ``<folder>/signals.f64``."""
     try:
@@ -95,6 +99,7 @@ def is_live(folder: Path) -> bool:
         return not try_lock_exclusive(fd)
     finally:
         os.close(fd)
+
 
 def episode_folders(episodes_dir: Path) -> list[Path]:
     """The episode folders in ``episodes_dir``, in id order."""
@@ -118,6 +123,7 @@ def write_index(root: Path) -> list[dict[str, Any]]:
     entries = derived_index(root / EPISODES_DIR)
     atomic_write_json(root / INDEX_FILE, index_json(entries))
     return entries
+
 
 def index_json(entries: list[dict[str, Any]]) -> dict[str, Any]:
     """The ``index.json`` object listing ``entries``."""

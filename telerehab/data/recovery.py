@@ -67,6 +67,7 @@ def recover_dataset(root: Path) -> Iterator[str]:
     if stale:
         yield f"rewrote {INDEX_FILE} ({why})"
 
+
 def _recover_episode(folder: Path, info: EpisodeInfo) -> str | None:
     """Recover one episode left ``recording``; None if its recorder is alive."""
     raw = folder / RAW_FILE

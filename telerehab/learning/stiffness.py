@@ -50,7 +50,7 @@ class StiffnessConfig:
     Attributes:
         n_components: N_k of the position GMM (seed 002: 12).
         method: ``plain`` (the paper's eq. 4–6) or ``affine`` (local springs with an offset,
-            K_T >= 0; see the module docstring).
+            K_T >= 0; see docs/learning.md).
         ridge_rel: ridge on Xᵀ W X relative to its largest value over components (affine).
         max_force_n: bound of the reproduced force [N] (the slave's force limit).
         restarts: EM restarts of the GMM fit.
