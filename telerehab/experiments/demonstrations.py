@@ -23,7 +23,8 @@ from telerehab.data.recorder import EpisodeRecorder
 from telerehab.errors import ConfigError, TransportError
 from telerehab.experiments.parallel import check_jobs, run_units
 from telerehab.harness import Pair, SideTimeoutError
-from telerehab.robot.side import SLAVE_COLUMNS, SlaveSide
+from telerehab.robot.columns import SLAVE_COLUMNS, STATION_COLUMNS
+from telerehab.robot.side import SlaveSide
 from telerehab.robot.station import SlaveStation
 from telerehab.session import run_pair
 from telerehab.teleoperator.build import build_therapist
@@ -42,21 +43,7 @@ _TASK_COLUMNS: Final = ("hand_force_n", "reference_m", "reference_m_s", "patient
 """Columns both modalities add: the therapist's hand force on whichever handle they hold, the
 reference shown to them at their own time, and the simulated patient's spring force."""
 
-RMKT_COLUMNS: Final = (
-    "tick",
-    "time_s",
-    "wall_time_s",
-    "s_m",
-    "sd_m_s",
-    "s_ref_m",
-    "sd_ref_m_s",
-    "force_n",
-    "drawer_m",
-    "error_m",
-    "off_axis_m",
-    "limits_active",
-    *_TASK_COLUMNS,
-)
+RMKT_COLUMNS: Final = (*STATION_COLUMNS, *_TASK_COLUMNS)
 """An RMKT episode's columns: the slave station's applied state per tick, plus the task's."""
 
 _MASTER_KEPT: Final = tuple(c for c in MASTER_COLUMNS if c not in ("tick", "hand_force_n"))

@@ -14,23 +14,17 @@ from telerehab.config.slave import SlaveConfig
 from telerehab.data.signals import SignalTable
 from telerehab.experiments.demonstrations import tmkt_config
 from telerehab.learning.skill import Skill
+from telerehab.robot.columns import CONTACT_COLUMNS, STATE_COLUMNS
 from telerehab.robot.station import SlaveStation
 from telerehab.timing.clock import ClockMode, TimingStats, make_clock
 
 IMITATION_COLUMNS: Final = (
-    "tick",
-    "time_s",
-    "wall_time_s",
-    "s_m",
-    "sd_m_s",
-    "s_ref_m",
-    "sd_ref_m_s",
+    *STATE_COLUMNS,
     "cmd_velocity_m_s",
     "gmr_velocity_m_s",
     "gmr_variance_m2_s2",
     "gmr_log_marginal",
-    "force_n",
-    "drawer_m",
+    *CONTACT_COLUMNS,
     "end_stop_force_n",
     "patient_force_n",
     "limits_active",

@@ -30,7 +30,7 @@ from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
 from telerehab.link.zenoh_transport import free_loopback_port
 from telerehab.passivity import PassivityMode
-from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.robot.columns import SLAVE_COLUMNS
 from telerehab.session import run_pair
 from telerehab.teleoperator.build import build_operator, build_therapist
 

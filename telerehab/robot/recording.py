@@ -15,7 +15,8 @@ from telerehab.config.slave import SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
 from telerehab.data.recorder import EpisodeRecorder
 from telerehab.errors import DatasetError
-from telerehab.robot.side import SLAVE_COLUMNS, SlaveSide
+from telerehab.robot.columns import SLAVE_COLUMNS
+from telerehab.robot.side import SlaveSide
 
 _LOG = logging.getLogger(__name__)
 

@@ -22,34 +22,11 @@ from telerehab.link.messages import (
 )
 from telerehab.link.receiver import LinkReceiver, LinkStats
 from telerehab.passivity import SlavePassivity
+from telerehab.robot.columns import SLAVE_COLUMNS
 from telerehab.robot.station import SlaveStation, StationState
 from telerehab.timing.clock import WallClock
 
 _LOG = logging.getLogger(__name__)
-
-SLAVE_COLUMNS: Final = (
-    "tick",
-    "time_s",
-    "wall_time_s",
-    "s_m",
-    "sd_m_s",
-    "s_ref_m",
-    "sd_ref_m_s",
-    "force_n",
-    "drawer_m",
-    "error_m",
-    "off_axis_m",
-    "cmd_position_m",
-    "cmd_velocity_m_s",
-    "cmd_age_s",
-    "hold",
-    "limits_active",
-    "accepted",
-    "energy_in_j",
-    "energy_out_j",
-    "pc_dissipated_j",
-)
-"""Columns of the slave's signal table: what was applied (after safety), per tick."""
 
 _ENABLED: Final = int(CommandFlags.ENABLE)
 _HOLD: Final = int(CommandFlags.HOLD)

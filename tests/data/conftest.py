@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from telerehab.data import Dataset, EpisodeInfo, EpisodeMeta
-from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.robot.columns import SLAVE_COLUMNS
 
 PERIOD_S = 1e-3
 

@@ -11,7 +11,7 @@ import pytest
 
 from telerehab.cli import main
 from telerehab.data import Dataset
-from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.robot.columns import SLAVE_COLUMNS
 
 from .conftest import make_meta
 

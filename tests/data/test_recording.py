@@ -12,7 +12,7 @@ import pytest
 from telerehab import __version__
 from telerehab.data import Dataset, EpisodeMeta, unit_of
 from telerehab.errors import DatasetError
-from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.robot.columns import SLAVE_COLUMNS
 from telerehab.teleoperator.side import MASTER_COLUMNS
 
 from .conftest import PERIOD_S, make_meta, record, slave_table

@@ -12,8 +12,9 @@ from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.data import Dataset
 from telerehab.errors import DatasetError
+from telerehab.robot.columns import SLAVE_COLUMNS
 from telerehab.robot.recording import RECORD_COLUMNS, SessionRecorder
-from telerehab.robot.side import SLAVE_COLUMNS, SlaveSide
+from telerehab.robot.side import SlaveSide
 from telerehab.session import run_pair
 from telerehab.teleoperator.build import build_operator
 from telerehab.teleoperator.side import MasterSide

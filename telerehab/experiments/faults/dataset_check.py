@@ -16,7 +16,7 @@ import numpy as np
 from telerehab.data import Dataset
 from telerehab.errors import DatasetError
 from telerehab.experiments.faults.live import SideRun
-from telerehab.robot.side import SLAVE_COLUMNS
+from telerehab.robot.columns import SLAVE_COLUMNS
 
 
 @dataclass

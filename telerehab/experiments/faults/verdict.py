@@ -2,7 +2,7 @@
 
 The analysis is numpy in, numbers out, no I/O. ``signals`` is a side's table as saved
 (``slave.npz``) or as recorded (an episode): one float64 array of shape (rows,) per column of
-:data:`~telerehab.robot.side.SLAVE_COLUMNS`, one row per tick. :class:`Verdict` turns the
+:data:`~telerehab.robot.columns.SLAVE_COLUMNS`, one row per tick. :class:`Verdict` turns the
 figures of a fault (with the dataset check's outcome) into its report row.
 """
 
