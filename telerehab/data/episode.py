@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import io
-import struct
 import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Final
@@ -16,6 +14,7 @@ from numpy.typing import NDArray
 
 from telerehab.data._fs import atomic_write
 from telerehab.data.meta import EpisodeInfo
+from telerehab.data.npz import load_npz
 from telerehab.errors import DatasetError
 
 META_FILE: Final = "meta.json"
@@ -23,24 +22,6 @@ DATA_FILE: Final = "signals.npz"
 RAW_FILE: Final = "signals.f64"
 RAW_DTYPE: Final = np.dtype("<f8")
 """Raw rows: little-endian IEEE-754 float64, row-major, no header."""
-
-# What numpy/zipfile raise on a damaged archive; caught only around parsing.
-_PARSE_ERRORS: Final[tuple[type[BaseException], ...]] = (
-    OSError,
-    EOFError,
-    ValueError,
-    KeyError,
-    IndexError,
-    TypeError,
-    OverflowError,
-    MemoryError,
-    RuntimeError,
-    zipfile.BadZipFile,
-    zipfile.LargeZipFile,
-    zlib.error,
-    struct.error,
-    UnicodeError,
-)
 
 
 @dataclass(frozen=True)
@@ -217,21 +198,14 @@ def read_signals(folder: Path, info: EpisodeInfo) -> dict[str, NDArray[np.float6
 
 
 def _parse_npz(path: Path, data: bytes, info: EpisodeInfo) -> dict[str, NDArray[Any]]:
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            names = set(npz.files)
-            missing = [c for c in info.columns if c not in names]
-            extra = sorted(names - set(info.columns))
-            if missing or extra:
-                raise DatasetError(
-                    f"{path}: columns do not match meta.json"
-                    + (f"; missing {', '.join(missing)}" if missing else "")
-                    + (f"; unexpected {', '.join(extra)}" if extra else "")
-                )
-            return {name: npz[name] for name in info.columns}
-    except DatasetError:
-        raise
-    except _PARSE_ERRORS as exc:
-        raise DatasetError(
-            f"{path}: corrupt or truncated .npz ({type(exc).__name__}: {exc})"
-        ) from exc
+    return load_npz(path, info.columns, DatasetError, _columns_problem, noun=".npz", data=data)
+
+
+def _columns_problem(missing: list[str], extra: list[str]) -> str | None:
+    if not missing and not extra:
+        return None
+    return (
+        "columns do not match meta.json"
+        + (f"; missing {', '.join(missing)}" if missing else "")
+        + (f"; unexpected {', '.join(extra)}" if extra else "")
+    )

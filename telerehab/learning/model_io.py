@@ -21,10 +21,7 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 import tempfile
-import zipfile
-import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -32,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from telerehab.data.npz import load_npz
 from telerehab.errors import ModelFileError
 from telerehab.learning.errors import InvalidModelError
 from telerehab.learning.gaussian_mixture import GaussianMixtureModel
@@ -50,26 +48,6 @@ _KEYS = (
     "metadata",
 )
 _MAX_MEMBER_BYTES = 256 * 1024 * 1024  # refuse absurd arrays before decompressing them
-
-# What numpy/zipfile raise on a damaged archive: caught only around parsing and re-raised as
-# ModelFileError with the file name.
-_PARSE_ERRORS: tuple[type[BaseException], ...] = (
-    OSError,
-    EOFError,
-    ValueError,
-    KeyError,
-    IndexError,
-    TypeError,
-    OverflowError,
-    MemoryError,
-    NotImplementedError,
-    RuntimeError,
-    zipfile.BadZipFile,
-    zipfile.LargeZipFile,
-    zlib.error,
-    struct.error,
-    UnicodeError,
-)
 
 
 def save_gmm(
@@ -142,47 +120,25 @@ def _fsync_dir(folder: Path) -> None:
 
 
 def _read_arrays(src: Path) -> dict[str, NDArray[Any]]:
-    try:
-        with src.open("rb") as fh:
-            loaded = np.load(fh, allow_pickle=False)
-            if not isinstance(loaded, np.lib.npyio.NpzFile):
-                raise ModelFileError(f"{src}: not an .npz archive (a bare .npy array)")
-            with loaded as npz:
-                return _members(src, npz)
-    except ModelFileError:
-        raise
-    except FileNotFoundError as exc:
-        raise ModelFileError(f"{src}: no such model file") from exc
-    except _PARSE_ERRORS as exc:
-        raise ModelFileError(
-            f"{src}: corrupt or truncated model file ({type(exc).__name__}: {exc})"
-        ) from exc
+    return load_npz(
+        src,
+        _KEYS,
+        ModelFileError,
+        _keys_problem,
+        noun="model file",
+        max_member_bytes=_MAX_MEMBER_BYTES,
+    )
 
 
-def _members(src: Path, npz: np.lib.npyio.NpzFile) -> dict[str, NDArray[Any]]:
-    names = set(npz.files)
-    missing = [k for k in _KEYS if k not in names]
+def _keys_problem(missing: list[str], extra: list[str]) -> str | None:
     if missing:
-        raise ModelFileError(
-            f"{src}: missing key(s) {', '.join(missing)}; a {FORMAT_NAME} file has "
-            f"{', '.join(_KEYS)}"
-        )
-    extra = sorted(names - set(_KEYS))
+        return f"missing key(s) {', '.join(missing)}; a {FORMAT_NAME} file has {', '.join(_KEYS)}"
     if extra:
-        raise ModelFileError(
-            f"{src}: unexpected key(s) {', '.join(extra)}; a {FORMAT_NAME} file has "
+        return (
+            f"unexpected key(s) {', '.join(extra)}; a {FORMAT_NAME} file has "
             f"exactly {', '.join(_KEYS)}"
         )
-    archive = npz.zip
-    if archive is None:
-        raise ModelFileError(f"{src}: archive is closed")
-    for info in archive.infolist():
-        if info.file_size > _MAX_MEMBER_BYTES:
-            raise ModelFileError(
-                f"{src}: member {info.filename} declares {info.file_size} bytes "
-                f"(limit {_MAX_MEMBER_BYTES})"
-            )
-    return {k: npz[k] for k in _KEYS}
+    return None
 
 
 def _scalar_str(src: Path, arrays: Mapping[str, NDArray[Any]], key: str) -> str:
