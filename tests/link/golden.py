@@ -117,11 +117,11 @@ _EDGE_VALUES: Final[dict[str, tuple[object, ...]]] = {
 }
 
 
-def encode_cases() -> list[object]:
+def encode_cases() -> list[Any]:
     """The objects to encode: valid messages of every session-id length class, every field's
     edge values (numpy scalars, ints for floats, bools, out of range, wrong types), and
     non-messages."""
-    cases: list[object] = []
+    cases: list[Any] = []
     for sid in _SIDS:
         for i in range(4):
             cases += [_command(sid, i), _feedback(sid, i)]
@@ -137,7 +137,8 @@ def encode_cases() -> list[object]:
 
 def decode_payloads() -> list[bytes]:
     """The payloads to decode: valid encodings, the malformed catalogue for both keys, and
-    valid encodings with one byte changed (which the template path must judge as msgpack)."""
+    valid encodings with one to three bytes changed (which the template path must pass to
+    msgpack or refuse)."""
     valid = [encode(m) for m in encode_cases()[: 8 * len(_SIDS)]]
     payloads = list(valid)
     for template in (_command("edge", 3), _feedback("edge", 3)):
