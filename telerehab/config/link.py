@@ -9,7 +9,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Final, Literal
 
-from telerehab.config.loader import bounded, check_bounds
 from telerehab.errors import CertificateError, ConfigError
 from telerehab.link.endpoint import Role
 from telerehab.link.impairment import ImpairmentConfig
@@ -24,6 +23,7 @@ from telerehab.security import (
     verify_identity,
 )
 from telerehab.timing.clock import ClockMode, check_wall_clock_steps
+from telerehab.validation import bounded, check_fields
 
 _LOG = logging.getLogger(__name__)
 
@@ -159,7 +159,7 @@ class LinkConfig:
         )
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         if not is_valid_session_id(self.session_id):
             raise ConfigError(
                 f"session_id = {self.session_id!r}: must be 1-64 characters of [A-Za-z0-9_-]"
@@ -302,7 +302,7 @@ class ClockConfig:
     wall_clock_steps_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         check_wall_clock_steps(self.wall_clock_steps_s)
 
 

@@ -14,9 +14,10 @@ from telerehab.config.link import (
     NetworkConfig,
     secure_link_from_file,
 )
-from telerehab.config.loader import bounded, check_bounds, from_mapping, load_toml
+from telerehab.config.loader import from_mapping, load_toml
 from telerehab.config.passivity import PassivityConfig
 from telerehab.errors import ConfigError
+from telerehab.validation import bounded, check_fields
 
 OperatorKind = Literal["therapist", "replay"]
 ReplayKind = Literal["force", "motion"]
@@ -91,7 +92,7 @@ class DeviceConfig:
     max_speed_m_s: float = bounded(1.5, gt=0.0, le=20.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         lo, hi = self.workspace_m
         if not lo < hi:
             raise ConfigError(f"workspace_m = {self.workspace_m!r}: must be (lower, upper)")
@@ -122,7 +123,7 @@ class ReflectionConfig:
     force_filter_hz: float = bounded(30.0, gt=0.0, le=1000.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,7 +158,7 @@ class ReferenceConfig:
     max_mean_speed_m_s: float = bounded(0.1, gt=0.0, le=0.5)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         _check_ranges(self)
         motion_s = self.duration_s[0] - self.max_via_points * self.pause_s[1]
         if motion_s <= 0.0 or self.full_opening_m / motion_s > self.max_mean_speed_m_s:
@@ -213,7 +214,7 @@ class TherapistPopulationConfig:
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         _check_ranges(self)
 
 
@@ -237,7 +238,7 @@ class ReplayConfig:
     max_force_n: float = bounded(50.0, gt=0.0, le=500.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -279,7 +280,7 @@ class MasterConfig:
     push_after_reference_n: float = bounded(0.0, ge=0.0, le=50.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         problem = device_stability_problem(self.device, self.timestep_s)
         if problem is not None:
             raise ConfigError(problem)

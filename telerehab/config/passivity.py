@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from telerehab.config.loader import bounded, check_bounds
+from telerehab.validation import bounded, check_fields
 
 PassivityMode = Literal["off", "tdpa"]
 
@@ -46,11 +46,7 @@ class PassivityConfig:
     injection_damping_n_s_m: float = bounded(40.0, ge=0.0, le=1e4)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
-        if self.mode not in ("off", "tdpa"):
-            from telerehab.errors import ConfigError
-
-            raise ConfigError(f"passivity.mode = {self.mode!r}; available: off, tdpa")
+        check_fields(self)
 
     @property
     def enabled(self) -> bool:

@@ -14,9 +14,10 @@ from telerehab.config.link import (
     NetworkConfig,
     secure_link_from_file,
 )
-from telerehab.config.loader import bounded, check_bounds, from_mapping, load_toml
+from telerehab.config.loader import from_mapping, load_toml
 from telerehab.config.passivity import PassivityConfig
 from telerehab.errors import ConfigError
+from telerehab.validation import bounded, check_fields
 
 ControlMode = Literal["rmkt_impedance", "rmkt_admittance", "tmkt"]
 SceneName = Literal["rehab_drawer", "sia5f"]
@@ -37,7 +38,7 @@ class SimConfig:
     drawer_attached: bool = True
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,7 +59,7 @@ class DrawerConfig:
     blocked_at_m: float = bounded(0.0, ge=0.0, le=0.25)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +81,7 @@ class PatientConfig:
     active_effort_n: float = bounded(0.0, ge=-50.0, le=50.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,7 +99,7 @@ class ModelErrorConfig:
     include_armature: bool = True
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +123,7 @@ class ImpedanceConfig:
     hold_damping_ratio: float = bounded(1.0, gt=0.0, le=5.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,7 +141,7 @@ class AdmittanceConfig:
     stiffness_n_m: float = bounded(100.0, ge=0.0, le=100000.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,7 +162,7 @@ class TDEConfig:
     filter_alpha: float = bounded(0.6, gt=0.0, le=1.0)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         if self.mbar_kg_m2 and len(self.mbar_kg_m2) != 7:
             raise ConfigError(f"mbar_kg_m2 = {self.mbar_kg_m2!r}: must have 7 values or none")
         if any(not v > 0 for v in self.mbar_kg_m2):
@@ -211,7 +212,7 @@ class ControllerConfig:
     tmkt_resume_speed_m_s: float = bounded(0.03, ge=0.0, le=0.3)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -259,7 +260,7 @@ class SafetyConfig:
         return self.max_speed_m_s
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
         for i, (lo, hi) in enumerate(zip(self.workspace_min_m, self.workspace_max_m, strict=True)):
             if not lo < hi:
                 raise ConfigError(
@@ -288,7 +289,7 @@ class SlaveConfig:
     """Time-domain passivity control of the velocity command (the slave's PC)."""
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
 
 def slave_config_from_mapping(

@@ -9,7 +9,7 @@ from typing import Final, Literal
 import numpy as np
 
 from telerehab.errors import ConfigError
-from telerehab.link._checks import check_bool, check_choice, check_int, check_real
+from telerehab.validation import bounded, check_fields, check_number
 
 JitterDistribution = Literal["uniform", "normal"]
 """``uniform``: delay_s + U(-jitter_s, +jitter_s); ``normal``: delay_s + N(0, jitter_s²)."""
@@ -63,18 +63,18 @@ class ImpairmentConfig:
             run time, on a schedule.
     """
 
-    delay_s: float = 0.0
-    jitter_s: float = 0.0
+    delay_s: float = bounded(0.0, ge=0.0, le=DELAY_MAX_S)
+    jitter_s: float = bounded(0.0, ge=0.0, le=DELAY_MAX_S)
     jitter_distribution: JitterDistribution = "uniform"
     loss: LossModel = "none"
-    loss_prob: float = 0.0
-    ge_p_good_to_bad: float = 0.0
-    ge_p_bad_to_good: float = 1.0
-    ge_loss_in_bad: float = 1.0
-    ge_loss_in_good: float = 0.0
+    loss_prob: float = bounded(0.0, ge=0.0, le=1.0)
+    ge_p_good_to_bad: float = bounded(0.0, ge=0.0, le=1.0)
+    ge_p_bad_to_good: float = bounded(1.0, ge=0.0, le=1.0)
+    ge_loss_in_bad: float = bounded(1.0, ge=0.0, le=1.0)
+    ge_loss_in_good: float = bounded(0.0, ge=0.0, le=1.0)
     preserve_order: bool = True
-    outages_s: tuple[tuple[float, float], ...] = ()
-    delay_steps_s: tuple[tuple[float, float], ...] = ()
+    outages_s: tuple[tuple[float, float], ...] = bounded((), ge=0.0, le=SCHEDULE_MAX_S)
+    delay_steps_s: tuple[tuple[float, float], ...] = bounded((), ge=0.0, le=SCHEDULE_MAX_S)
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -82,51 +82,32 @@ class ImpairmentConfig:
         Raises:
             ConfigError: naming the field, its value and the allowed range.
         """
-        owner = type(self).__name__
-        self._check_schedules(owner)
-        check_real(owner, "delay_s", self.delay_s, 0.0, DELAY_MAX_S)
-        check_real(owner, "jitter_s", self.jitter_s, 0.0, DELAY_MAX_S)
-        check_choice(owner, "jitter_distribution", self.jitter_distribution, JITTER_DISTRIBUTIONS)
-        check_choice(owner, "loss", self.loss, LOSS_MODELS)
-        for name in (
-            "loss_prob",
-            "ge_p_good_to_bad",
-            "ge_p_bad_to_good",
-            "ge_loss_in_bad",
-            "ge_loss_in_good",
-        ):
-            check_real(owner, name, getattr(self, name), 0.0, 1.0)
-        check_bool(owner, "preserve_order", self.preserve_order)
-
-    def _check_schedules(self, owner: str) -> None:
-        """Outages sorted and disjoint, delay steps strictly increasing, values in range."""
+        check_fields(self)
         for name in ("outages_s", "delay_steps_s"):
             entries = getattr(self, name)
-            if type(entries) is not tuple or len(entries) > MAX_SCHEDULE_ENTRIES or not all(
-                type(e) is tuple and len(e) == 2 for e in entries
-            ):
+            if len(entries) > MAX_SCHEDULE_ENTRIES:
                 raise ConfigError(
-                    f"{owner}.{name}={entries!r} is invalid; allowed: a tuple of at most "
-                    f"{MAX_SCHEDULE_ENTRIES} pairs (start_s, end_s) / (at_s, delay_s)"
+                    f"{name} = <{len(entries)} entries>: must have at most "
+                    f"{MAX_SCHEDULE_ENTRIES} entries"
                 )
         previous_end = -math.inf
         for i, (start, end) in enumerate(self.outages_s):
-            check_real(owner, f"outages_s[{i}][0]", start, 0.0, SCHEDULE_MAX_S)
-            check_real(owner, f"outages_s[{i}][1]", end, 0.0, SCHEDULE_MAX_S)
             if not previous_end <= start < end:
                 raise ConfigError(
-                    f"{owner}.outages_s[{i}]=({start!r}, {end!r}) is invalid; allowed: start "
-                    f"< end, windows sorted and not overlapping (previous end {previous_end})"
+                    f"outages_s[{i}] = ({start!r}, {end!r}): must have start < end, windows "
+                    f"sorted and not overlapping (previous end {previous_end})"
                 )
             previous_end = end
         previous_at = -math.inf
         for i, (at, delay) in enumerate(self.delay_steps_s):
-            check_real(owner, f"delay_steps_s[{i}][0]", at, 0.0, SCHEDULE_MAX_S)
-            check_real(owner, f"delay_steps_s[{i}][1]", delay, 0.0, DELAY_MAX_S)
+            if not delay <= DELAY_MAX_S:
+                raise ConfigError(
+                    f"delay_steps_s[{i}][1] = {delay!r}: must be <= {DELAY_MAX_S} (a delay [s])"
+                )
             if not at > previous_at:
                 raise ConfigError(
-                    f"{owner}.delay_steps_s[{i}] at {at!r} s is invalid; allowed: step times "
-                    f"strictly increasing (previous {previous_at})"
+                    f"delay_steps_s[{i}][0] = {at!r}: must be after the step before "
+                    f"(step times strictly increasing, previous {previous_at})"
                 )
             previous_at = at
 
@@ -198,8 +179,8 @@ class Impairment:
             ConfigError: if ``tick_period_s`` or ``capacity`` is out of range.
         """
         if tick_period_s is not None:
-            check_real("Impairment", "tick_period_s", tick_period_s, 0.0, 10.0, low_open=True)
-        check_int("Impairment", "capacity", capacity, 1, 10_000_000)
+            check_number("Impairment.tick_period_s", tick_period_s, gt=0.0, le=10.0)
+        check_number("Impairment.capacity", capacity, ge=1, le=10_000_000, integer=True)
         if not isinstance(rng, np.random.Generator):
             raise ConfigError(f"Impairment rng={rng!r} is not a numpy.random.Generator")
         self._config = config

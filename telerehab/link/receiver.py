@@ -10,7 +10,6 @@ from typing import Final, Generic, TypeVar
 
 import numpy as np
 
-from telerehab.link._checks import check_int, check_real
 from telerehab.link.codec import decode_command, decode_feedback
 from telerehab.link.keys import validate_session_id
 from telerehab.link.messages import (
@@ -19,6 +18,7 @@ from telerehab.link.messages import (
     MessageRejectedError,
     RejectReason,
 )
+from telerehab.validation import bounded, check_fields
 
 _LOG = logging.getLogger(__name__)
 
@@ -27,6 +27,10 @@ MsgT = TypeVar("MsgT", CommandMsg, FeedbackMsg)
 _NS_PER_MS: Final = 1e6
 _MAX_WINDOW: Final = 1_000_000
 _RETIRED_EPOCHS: Final = 64
+PEER_SILENCE_MIN_S: Final = 0.002
+"""Shortest silence of the peer that may count as a lost link (the watchdog's range) [s]."""
+PEER_SILENCE_MAX_S: Final = 10.0
+"""Longest silence of the peer that may be required before it counts as lost [s]."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,11 +51,11 @@ class ReceiverConfig:
     """
 
     session_id: str
-    tick_period_s: float = 0.001
-    deadline_s: float = 0.1
-    delay_window: int = 4096
-    replay_window: int = 1024
-    takeover_silence_s: float = 0.05
+    tick_period_s: float = bounded(0.001, gt=0.0, le=10.0)
+    deadline_s: float = bounded(0.1, gt=0.0, le=3600.0)
+    delay_window: int = bounded(4096, ge=1, le=_MAX_WINDOW)
+    replay_window: int = bounded(1024, ge=1, le=_MAX_WINDOW)
+    takeover_silence_s: float = bounded(0.05, ge=PEER_SILENCE_MIN_S, le=PEER_SILENCE_MAX_S)
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -60,12 +64,7 @@ class ReceiverConfig:
             ConfigError: naming the field, its value and the allowed range.
         """
         validate_session_id(self.session_id)
-        owner = type(self).__name__
-        check_real(owner, "tick_period_s", self.tick_period_s, 0.0, 10.0, low_open=True)
-        check_real(owner, "deadline_s", self.deadline_s, 0.0, 3600.0, low_open=True)
-        check_int(owner, "delay_window", self.delay_window, 1, _MAX_WINDOW)
-        check_int(owner, "replay_window", self.replay_window, 1, _MAX_WINDOW)
-        check_real(owner, "takeover_silence_s", self.takeover_silence_s, 0.0, 3600.0)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,7 +8,7 @@ from types import TracebackType
 from typing import Final, Literal, Self
 
 from telerehab.errors import ConfigError, LinkTimeoutError, TransportError
-from telerehab.link._checks import check_choice, check_int, check_real
+from telerehab.validation import check_choice, check_number
 
 Congestion = Literal["drop", "block"]
 """What a publisher does when the network queue is full: drop the message or wait.
@@ -263,7 +263,13 @@ class InMemoryTransport(Transport):
         Raises:
             ConfigError: if ``subscription_capacity`` is not a positive integer.
         """
-        check_int("InMemoryTransport", "subscription_capacity", subscription_capacity, 1, 10**7)
+        check_number(
+            "InMemoryTransport.subscription_capacity",
+            subscription_capacity,
+            ge=1,
+            le=10**7,
+            integer=True,
+        )
         self._hub = hub
         self._capacity = subscription_capacity
         self._advertised: dict[str, Congestion] = {}
@@ -322,7 +328,7 @@ def advertise_once(advertised: dict[str, Congestion], key: str, congestion: Cong
     Raises:
         ConfigError: if ``congestion`` is unknown or differs from the one already recorded.
     """
-    check_choice("Transport.advertise", "congestion", congestion, CONGESTIONS)
+    check_choice("Transport.advertise.congestion", congestion, CONGESTIONS)
     previous = advertised.get(key)
     if previous is None:
         advertised[key] = congestion
@@ -350,7 +356,7 @@ def poll_until_deadline(subscription: Subscription, timeout_s: float, key: str) 
         ConfigError: if ``timeout_s`` is negative or not finite.
         LinkTimeoutError: if nothing arrived within ``timeout_s``.
     """
-    check_real("Subscription.wait", "timeout_s", timeout_s, 0.0, 1e9)
+    check_number("Subscription.wait.timeout_s", timeout_s, ge=0.0, le=1e9)
     deadline_s = time.monotonic() + timeout_s
     while True:
         payloads = subscription.drain()

@@ -14,7 +14,6 @@ from typing import Final, Literal
 import zenoh
 
 from telerehab.errors import ConfigError, LinkTimeoutError, TransportError
-from telerehab.link._checks import check_bool, check_choice, check_int, check_real
 from telerehab.link.transport import (
     DEFAULT_SUBSCRIPTION_CAPACITY,
     WAIT_POLL_S,
@@ -25,6 +24,7 @@ from telerehab.link.transport import (
     poll_until_deadline,
 )
 from telerehab.link.zenoh_security import SECURE_PROTOCOL, ZenohSecurity
+from telerehab.validation import bounded, check_fields, check_number
 
 _LOG = logging.getLogger(__name__)
 
@@ -85,7 +85,7 @@ class ZenohConfig:
     multicast_scouting: bool = False
     config_file: str | None = None
     subscriber_channel: SubscriberChannel = "ring"
-    subscription_capacity: int = DEFAULT_SUBSCRIPTION_CAPACITY
+    subscription_capacity: int = bounded(DEFAULT_SUBSCRIPTION_CAPACITY, ge=1, le=10**7)
     express: bool = True
     low_latency: bool = False
     security: ZenohSecurity | None = None
@@ -96,64 +96,46 @@ class ZenohConfig:
         Raises:
             ConfigError: naming the field, its value and what is allowed.
         """
-        owner = type(self).__name__
-        check_choice(owner, "mode", self.mode, ZENOH_MODES)
+        check_fields(self)
         for name in ("listen_endpoints", "connect_endpoints"):
-            endpoints = getattr(self, name)
-            if type(endpoints) is not tuple:
-                raise ConfigError(
-                    f"{owner}.{name}={endpoints!r} is invalid; allowed: a tuple of str"
-                )
-            for endpoint in endpoints:
-                if type(endpoint) is not str or not _ENDPOINT_RE.fullmatch(endpoint):
+            for endpoint in getattr(self, name):
+                if not _ENDPOINT_RE.fullmatch(endpoint):
                     raise ConfigError(
-                        f"{owner}.{name} holds {endpoint!r}; allowed: "
-                        f"'<protocol>/<address>', e.g. 'tcp/127.0.0.1:7447'"
+                        f"{name} = {endpoint!r}: must be '<protocol>/<address>', "
+                        "e.g. 'tcp/127.0.0.1:7447'"
                     )
-        check_bool(owner, "multicast_scouting", self.multicast_scouting)
-        if self.config_file is not None and (
-            type(self.config_file) is not str or not self.config_file
-        ):
+        if self.config_file is not None and not self.config_file:
             raise ConfigError(
-                f"{owner}.config_file={self.config_file!r} is invalid; allowed: a path or None"
+                "config_file = '': must be a path or None"
             )
-        check_choice(owner, "subscriber_channel", self.subscriber_channel, SUBSCRIBER_CHANNELS)
-        check_int(owner, "subscription_capacity", self.subscription_capacity, 1, 10**7)
-        check_bool(owner, "express", self.express)
-        check_bool(owner, "low_latency", self.low_latency)
         if self.security is not None:
-            if not isinstance(self.security, ZenohSecurity):
-                raise ConfigError(
-                    f"{owner}.security={self.security!r} is invalid; allowed: a ZenohSecurity"
-                )
             self._check_secure()
         if self.mode == "client":
             if self.listen_endpoints:
                 raise ConfigError(
-                    f"{owner}.listen_endpoints={self.listen_endpoints!r} with mode='client'; "
-                    "allowed: () (a client does not listen)"
+                    f"listen_endpoints = {self.listen_endpoints!r}: with mode = 'client' must "
+                    "be () (a client does not listen)"
                 )
             if not self.connect_endpoints and not self.multicast_scouting:
                 raise ConfigError(
-                    f"{owner}.connect_endpoints=() with mode='client' and no multicast "
-                    "scouting; allowed: at least one endpoint to connect to"
+                    "connect_endpoints = (): with mode = 'client' and no multicast scouting "
+                    "must hold at least one endpoint to connect to"
                 )
 
 
     def _check_secure(self) -> None:
         """Refuse what would let a secure session open or offer a plain link."""
-        owner = type(self).__name__
         for name in ("listen_endpoints", "connect_endpoints"):
             for endpoint in getattr(self, name):
                 if not endpoint.startswith(f"{SECURE_PROTOCOL}/"):
                     raise ConfigError(
-                        f"{owner}.{name} holds {endpoint!r} with security on; allowed: "
-                        f"'{SECURE_PROTOCOL}/<address>' only (never a plain link)"
+                        f"{name} = {endpoint!r}: with security on must be "
+                        f"'{SECURE_PROTOCOL}/<address>' (never a plain link)"
                     )
         if self.multicast_scouting:
             raise ConfigError(
-                f"{owner}.multicast_scouting=True with security on; allowed: False (peers are "
-                "named by their endpoints, never discovered)"
+                "multicast_scouting = True: with security on must be False (peers are named "
+                "by their endpoints, never discovered)"
             )
 
 
@@ -268,7 +250,7 @@ class ZenohSubscription(Subscription):
         sample from a nearby peer usually arrives within it; a sleep would add wake-up
         latency), then polls every ``WAIT_POLL_S``.
         """
-        check_real("Subscription.wait", "timeout_s", timeout_s, 0.0, 1e9)
+        check_number("Subscription.wait.timeout_s", timeout_s, ge=0.0, le=1e9)
         start = time.monotonic()
         spin_until = start + min(WAIT_SPIN_S, timeout_s)
         try_recv = self._subscriber.try_recv
@@ -297,7 +279,7 @@ class ZenohSubscription(Subscription):
         """
         if self._interrupt is None:
             return self.wait(timeout_s)
-        check_real("Subscription.wait_next", "timeout_s", timeout_s, 0.0, 1e9)
+        check_number("Subscription.wait_next.timeout_s", timeout_s, ge=0.0, le=1e9)
         if self._timed_out:
             raise LinkTimeoutError(
                 f"nothing received on {self._key!r} before an earlier timeout "
@@ -468,7 +450,7 @@ class ZenohTransport(Transport):
             LinkTimeoutError: if no subscriber matched within ``timeout_s``.
             TransportError: if the transport is closed.
         """
-        check_real("ZenohTransport.wait_matched", "timeout_s", timeout_s, 0.0, 1e9)
+        check_number("ZenohTransport.wait_matched.timeout_s", timeout_s, ge=0.0, le=1e9)
         if key not in self._publishers:
             self.advertise(key)
         publisher = self._publishers[key]

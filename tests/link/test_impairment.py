@@ -219,8 +219,7 @@ def test_impairment_config_validation(field: str, value: object) -> None:
     with pytest.raises(ConfigError) as info:
         ImpairmentConfig(**{field: value})  # type: ignore[arg-type]
     message = str(info.value)
-    assert f"ImpairmentConfig.{field}={value!r}" in message
-    assert "allowed" in message
+    assert message.startswith(f"{field} = {value!r}: must be")
 
 
 @pytest.mark.parametrize(

@@ -79,7 +79,7 @@ def test_lockstep_lookahead_takes_the_smallest_scheduled_delay() -> None:
         ({"outages_s": ((-1.0, 0.3),)}, "outages_s[0][0]"),
         ({"delay_steps_s": ((1.0, 0.1), (1.0, 0.2))}, "strictly increasing"),
         ({"delay_steps_s": ((1.0, 11.0),)}, "delay_steps_s[0][1]"),
-        ({"delay_steps_s": ((1.0,),)}, "pairs"),
+        ({"delay_steps_s": ((1.0,),)}, "delay_steps_s[0] = .*: must have exactly 2"),
     ],
 )
 def test_bad_schedules_are_refused_with_the_field(kwargs: dict[str, object], message: str) -> None:

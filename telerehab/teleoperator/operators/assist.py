@@ -9,8 +9,8 @@ from enum import IntEnum
 
 import numpy as np
 
-from telerehab.config.loader import bounded, check_bounds
 from telerehab.teleoperator.operators.base import Operator, OperatorView
+from telerehab.validation import bounded, check_fields
 
 
 class Phase(IntEnum):
@@ -54,7 +54,7 @@ class AssistParams:
     trial_variation: float = bounded(0.08, ge=0.0, le=0.5)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
     def vary(self, rng: np.random.Generator) -> AssistParams:
         """This therapist on one trial: reaction, stiffness, damping, aim scaled by exp(σ·z)."""

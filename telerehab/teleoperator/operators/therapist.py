@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from telerehab.config.loader import bounded, check_bounds
 from telerehab.config.master import TherapistPopulationConfig
 from telerehab.errors import ConfigError
 from telerehab.teleoperator.operators.base import Operator, OperatorView
 from telerehab.teleoperator.operators.reference import ReferenceTrajectory
+from telerehab.validation import bounded, check_fields
 
 _NOISE_BLOCK = 4096
 """Standard normal draws made at once for the motor noise (refilled in place when used up)."""
@@ -68,7 +68,7 @@ class TherapistParams:
     trial_variation: float = bounded(0.07, ge=0.0, le=0.5)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_fields(self)
 
     @property
     def arm_damping_n_s_m(self) -> float:
