@@ -18,7 +18,6 @@ import math
 import types
 import typing
 from collections.abc import Collection, Mapping
-from functools import cache
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from telerehab.errors import ConfigError
@@ -49,7 +48,8 @@ def bounded(
     On a tuple field the bounds apply to every element.
 
     Args:
-        default: default value (a tuple default is stored as is; tuples are immutable).
+        default: default value (a tuple default is stored as is; tuples are immutable);
+            ``dataclasses.MISSING`` for a field without one.
         ge: inclusive lower bound.
         gt: exclusive lower bound.
         le: inclusive upper bound.
@@ -108,9 +108,15 @@ def shown(value: Any) -> str:
     return text if len(text) <= _SHOWN_MAX_CHARS else text[:_SHOWN_MAX_CHARS] + "…"
 
 
-@cache
+_HINTS: dict[type, dict[str, Any]] = {}
+"""Resolved field types per settings class (resolving them costs more than checking)."""
+
+
 def _hints(cls: type) -> dict[str, Any]:
-    return get_type_hints(cls)
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = get_type_hints(cls)
+    return hints
 
 
 def _problem(value: Any, hint: Any, meta: Mapping[str, Any]) -> tuple[str, Any, str] | None:

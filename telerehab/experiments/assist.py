@@ -35,6 +35,7 @@ from telerehab.teleoperator.operators.assist import (
     PullAndRelease,
 )
 from telerehab.teleoperator.operators.base import Operator, OperatorView
+from telerehab.validation import bounded, check_fields
 
 if TYPE_CHECKING:
     from telerehab.viz import Sink
@@ -86,21 +87,21 @@ class AssistConfig:
         stiffness: the learning settings (its ``method`` is ignored: both are run).
     """
 
-    assisted: int = 3
-    unassisted: int = 3
-    runs: int = 3
+    assisted: int = bounded(3, ge=1, le=100)
+    unassisted: int = bounded(3, ge=1, le=100)
+    runs: int = bounded(3, ge=1, le=100)
     seed: int = 0
-    assisted_s: float = 12.0
-    unassisted_s: float = 10.0
-    reproduction_s: float = 15.0
+    assisted_s: float = bounded(12.0, gt=0.0, le=600.0)
+    unassisted_s: float = bounded(10.0, gt=0.0, le=600.0)
+    reproduction_s: float = bounded(15.0, gt=0.0, le=600.0)
     therapist: AssistParams = field(default_factory=AssistParams)
     stiffness: StiffnessConfig = field(default_factory=StiffnessConfig)
 
     def __post_init__(self) -> None:
-        for name in ("assisted", "unassisted", "runs"):
-            value = getattr(self, name)
-            if not 1 <= value <= 100:
-                raise ConfigError(f"assist: {name} = {value}: need 1 … 100")
+        try:
+            check_fields(self)
+        except ConfigError as exc:
+            raise ConfigError(f"assist: {exc}") from None
 
 
 @dataclass(frozen=True, eq=False)

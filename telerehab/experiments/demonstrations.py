@@ -32,6 +32,7 @@ from telerehab.teleoperator.operators.reference import ReferenceTrajectory
 from telerehab.teleoperator.operators.therapist import SimulatedTherapist
 from telerehab.teleoperator.side import MASTER_COLUMNS, MasterSide
 from telerehab.timing.clock import make_clock
+from telerehab.validation import bounded, check_fields
 
 _LOG = logging.getLogger(__name__)
 
@@ -85,21 +86,16 @@ class SessionPlan:
             (they end by ``start_s + duration_s`` of the therapist config).
     """
 
-    participants: tuple[int, ...]
-    trials: int
+    participants: tuple[int, ...] = bounded(dataclasses.MISSING, ge=0)
+    trials: int = bounded(dataclasses.MISSING, ge=1)
     modalities: tuple[Modality, ...] = MODALITIES
-    trial_duration_s: float = 10.0
+    trial_duration_s: float = bounded(10.0, ge=1.0, le=600.0)
 
     def __post_init__(self) -> None:
-        if not self.participants or any(p < 0 for p in self.participants):
-            raise ConfigError(f"participants = {self.participants}: need numbers >= 0")
-        if self.trials < 1:
-            raise ConfigError(f"trials = {self.trials}: need >= 1")
-        bad = [m for m in self.modalities if m not in MODALITIES]
-        if bad or not self.modalities:
-            raise ConfigError(f"modalities = {self.modalities}: available {', '.join(MODALITIES)}")
-        if not (math.isfinite(self.trial_duration_s) and 1.0 <= self.trial_duration_s <= 600.0):
-            raise ConfigError(f"trial_duration_s = {self.trial_duration_s}: need 1 … 600 s")
+        check_fields(self)
+        for name in ("participants", "modalities"):
+            if not getattr(self, name):
+                raise ConfigError(f"{name} = (): must name at least one")
 
     def trial_keys(self) -> list[tuple[int, Modality, int]]:
         """(participant, modality, trial) in recording order."""

@@ -15,7 +15,6 @@ from scipy import stats
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo
-from telerehab.errors import ConfigError
 from telerehab.experiments import figures
 from telerehab.experiments.demonstrations import (
     MODALITIES,
@@ -35,6 +34,7 @@ from telerehab.learning.skill import (
     save_skill,
 )
 from telerehab.teleoperator.build import build_therapist
+from telerehab.validation import bounded, check_fields
 
 if TYPE_CHECKING:
     from telerehab.viz import Sink
@@ -70,22 +70,15 @@ class ModalityConfig:
         learn: how the skills are learned.
     """
 
-    participants: int = 4
-    trials: int = 5
+    participants: int = bounded(4, ge=1, le=100)
+    trials: int = bounded(5, ge=1, le=100)
     seed: int = 0
-    trial_duration_s: float = 10.0
-    imitation_duration_s: float = 12.0
+    trial_duration_s: float = bounded(10.0, ge=1.0, le=600.0)
+    imitation_duration_s: float = bounded(12.0, ge=2.0, le=600.0)
     learn: LearnConfig = field(default_factory=LearnConfig)
 
     def __post_init__(self) -> None:
-        if not 1 <= self.participants <= 100:
-            raise ConfigError(f"participants = {self.participants}: need 1 … 100")
-        if not 1 <= self.trials <= 100:
-            raise ConfigError(f"trials = {self.trials}: need 1 … 100")
-        if not (
-            math.isfinite(self.imitation_duration_s) and 2.0 <= self.imitation_duration_s <= 600
-        ):
-            raise ConfigError(f"imitation_duration_s = {self.imitation_duration_s}: need 2 … 600 s")
+        check_fields(self)
 
     def plan(self) -> SessionPlan:
         """The demonstration session: participants 1 … N, both modalities."""

@@ -11,6 +11,7 @@ from telerehab.config.slave import SlaveConfig
 from telerehab.errors import ConfigError
 from telerehab.passivity import PassivityMode
 from telerehab.timing.clock import ClockMode
+from telerehab.validation import bounded, check_fields
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,32 +34,25 @@ class SweepConfig:
             trial as two real processes over Zenoh on loopback, 1 kHz wall clock).
     """
 
-    delays_ms: tuple[float, ...] = (0.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 400.0)
-    jitter_pct: float = 10.0
-    loss_pct: float = 2.0
+    delays_ms: tuple[float, ...] = bounded(
+        (0.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 400.0), ge=0.0, le=2000.0
+    )
+    jitter_pct: float = bounded(10.0, ge=0.0, le=100.0)
+    loss_pct: float = bounded(2.0, ge=0.0, lt=100.0)
     passivity: tuple[PassivityMode, ...] = ("off", "tdpa")
-    trials: int = 3
-    participant: int = 1
+    trials: int = bounded(3, ge=1, le=100)
+    participant: int = bounded(1, ge=0)
     seed: int = 0
-    trial_duration_s: float = 10.0
-    imitation_duration_s: float = 12.0
-    push_n: float = 5.0
+    trial_duration_s: float = bounded(10.0, ge=1.0, le=600.0)
+    imitation_duration_s: float = bounded(12.0, ge=2.0, le=600.0)
+    push_n: float = bounded(5.0, ge=0.0, le=50.0)
     clock: ClockMode = "lockstep"
 
     def __post_init__(self) -> None:
-        if not self.delays_ms or any(not (0.0 <= d <= 2000.0) for d in self.delays_ms):
-            raise ConfigError(f"delays_ms = {self.delays_ms}: need values in 0 … 2000 ms")
-        if not 0.0 <= self.jitter_pct <= 100.0:
-            raise ConfigError(f"jitter_pct = {self.jitter_pct}: need 0 … 100")
-        if not 0.0 <= self.loss_pct < 100.0:
-            raise ConfigError(f"loss_pct = {self.loss_pct}: need 0 … < 100")
-        bad = [p for p in self.passivity if p not in ("off", "tdpa")]
-        if bad or not self.passivity:
-            raise ConfigError(f"passivity = {self.passivity}: available off, tdpa")
-        if not 1 <= self.trials <= 100:
-            raise ConfigError(f"trials = {self.trials}: need 1 … 100")
-        if self.clock not in ("lockstep", "realtime"):
-            raise ConfigError(f"clock = {self.clock!r}: available lockstep, realtime")
+        check_fields(self)
+        for name in ("delays_ms", "passivity"):
+            if not getattr(self, name):
+                raise ConfigError(f"{name} = (): must name at least one")
 
 
 def link_configs(

@@ -33,6 +33,7 @@ from telerehab.learning.gmr import GMR
 from telerehab.learning.model_io import load_gmm, save_gmm
 from telerehab.learning.model_selection import select_n_components
 from telerehab.learning.stable_velocity_policy import StableBlendConfig, StableVelocityPolicy
+from telerehab.validation import bounded, check_fields
 
 F64 = NDArray[np.float64]
 SKILL_KIND: Final = "telerehab.skill"
@@ -66,35 +67,25 @@ class LearnConfig:
         seed: seed of the fits' random initialisation.
     """
 
-    n_components_state: int = 12
-    n_components_time: int = 16
+    n_components_state: int = bounded(12, ge=1, le=200)
+    n_components_time: int = bounded(16, ge=1, le=200)
     selection: Selection = "fixed"
-    candidates: tuple[int, ...] = (4, 6, 8, 10, 12, 14, 16)
-    restarts: int = 3
-    reg_rel: float = 1e-4
-    tol_rel: float = 1e-6
-    sample_rate_hz: float = 100.0
-    motion_threshold_m_s: float = 0.002
+    candidates: tuple[int, ...] = bounded((4, 6, 8, 10, 12, 14, 16), ge=1, le=200)
+    restarts: int = bounded(3, ge=1, le=200)
+    reg_rel: float = bounded(1e-4, gt=0.0, lt=1.0)
+    tol_rel: float = bounded(1e-6, gt=0.0, lt=1.0)
+    sample_rate_hz: float = bounded(100.0, ge=1.0, le=10000.0)
+    motion_threshold_m_s: float = bounded(0.002, ge=0.0)
     blend: StableBlendConfig = field(default_factory=StableBlendConfig)
-    seed: int = 0
+    seed: int = bounded(0, ge=0)
 
     def __post_init__(self) -> None:
-        for name in ("n_components_state", "n_components_time", "restarts"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and 1 <= value <= 200):
-                raise ConfigError(f"learning: {name} = {value!r}; need an integer in 1 … 200")
-        if self.selection not in ("fixed", "bic", "heldout"):
-            raise ConfigError(
-                f"learning: selection = {self.selection!r}; available: fixed, bic, heldout"
-            )
-        if not self.candidates or any(not (isinstance(c, int) and c >= 1) for c in self.candidates):
-            raise ConfigError(f"learning: candidates = {self.candidates!r}; need integers >= 1")
-        if not (math.isfinite(self.sample_rate_hz) and 1.0 <= self.sample_rate_hz <= 10000.0):
-            raise ConfigError(f"learning: sample_rate_hz = {self.sample_rate_hz}; need 1 … 10000")
-        if not (math.isfinite(self.motion_threshold_m_s) and self.motion_threshold_m_s >= 0.0):
-            raise ConfigError(
-                f"learning: motion_threshold_m_s = {self.motion_threshold_m_s}; need >= 0"
-            )
+        try:
+            check_fields(self)
+            if not self.candidates:
+                raise ConfigError("candidates = (): must name at least one K")
+        except ConfigError as exc:
+            raise ConfigError(f"learning: {exc}") from None
 
 
 @dataclass(frozen=True, eq=False)

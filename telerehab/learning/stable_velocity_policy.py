@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from telerehab.errors import ConfigError
 from telerehab.learning.errors import QueryError, TrainingDataError
 from telerehab.learning.gmr import GMR
+from telerehab.validation import bounded, check_fields
 
 _GRID_POINTS = 256  # samples of the demonstrated range used to find the peak GMR speed
 
@@ -28,19 +29,12 @@ class StableBlendConfig:
             towards the goal over the demonstrated range, in (0, 1].
     """
 
-    gain_per_s: float = 2.0
-    blend_fraction: float = 0.1
-    min_speed_fraction: float = 0.05
+    gain_per_s: float = bounded(2.0, gt=0.0)
+    blend_fraction: float = bounded(0.1, gt=0.0, le=1.0)
+    min_speed_fraction: float = bounded(0.05, gt=0.0, le=1.0)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.gain_per_s) and self.gain_per_s > 0.0):
-            raise ConfigError(f"gain_per_s must be > 0, got {self.gain_per_s}")
-        if not 0.0 < self.blend_fraction <= 1.0:
-            raise ConfigError(f"blend_fraction must be in (0, 1], got {self.blend_fraction}")
-        if not 0.0 < self.min_speed_fraction <= 1.0:
-            raise ConfigError(
-                f"min_speed_fraction must be in (0, 1], got {self.min_speed_fraction}"
-            )
+        check_fields(self)
 
 
 class StableVelocityPolicy:

@@ -35,6 +35,7 @@ from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.gaussian_mixture import GaussianMixtureModel, component_log_densities
 from telerehab.learning.gmm_fit import fit_gmm
 from telerehab.learning.model_io import load_gmm, save_gmm
+from telerehab.validation import bounded, check_fields
 
 F64 = NDArray[np.float64]
 StiffnessMethod = Literal["plain", "affine"]
@@ -57,24 +58,18 @@ class StiffnessConfig:
         seed: seed of the GMM fit.
     """
 
-    n_components: int = 12
+    n_components: int = bounded(12, ge=1, le=200)
     method: StiffnessMethod = "affine"
-    ridge_rel: float = 1e-3
-    max_force_n: float = 60.0
-    restarts: int = 3
-    seed: int = 0
+    ridge_rel: float = bounded(1e-3, ge=0.0, lt=1.0)
+    max_force_n: float = bounded(60.0, gt=0.0)
+    restarts: int = bounded(3, ge=1, le=200)
+    seed: int = bounded(0, ge=0)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.n_components, int) and 1 <= self.n_components <= 200):
-            raise ConfigError(f"stiffness: n_components = {self.n_components!r}; need 1 … 200")
-        if self.method not in METHODS:
-            raise ConfigError(
-                f"stiffness: method = {self.method!r}; available: {', '.join(METHODS)}"
-            )
-        if not (math.isfinite(self.ridge_rel) and 0.0 <= self.ridge_rel < 1.0):
-            raise ConfigError(f"stiffness: ridge_rel = {self.ridge_rel}; need 0 <= r < 1")
-        if not (math.isfinite(self.max_force_n) and self.max_force_n > 0.0):
-            raise ConfigError(f"stiffness: max_force_n = {self.max_force_n}; need > 0")
+        try:
+            check_fields(self)
+        except ConfigError as exc:
+            raise ConfigError(f"stiffness: {exc}") from None
 
 
 @dataclass(frozen=True, eq=False)
