@@ -60,7 +60,10 @@ def _cmd_config_check(args: argparse.Namespace) -> int:
         print(f"{args.path}: ok (master, operator {mcfg.operator}, session "
               f"{mcfg.link.session_id}, clock {mcfg.clock.mode})")
     else:
+        from telerehab.robot.bounds import check_tde_bound
+
         scfg = slave_config_from_mapping(data, str(args.path), Path(args.path).parent)
+        check_tde_bound(scfg, str(args.path))
         print(f"{args.path}: ok (slave, mode {scfg.controller.mode}, scene {scfg.sim.scene}, "
               f"session {scfg.link.session_id}, clock {scfg.clock.mode})")
     return 0

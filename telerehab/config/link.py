@@ -48,8 +48,6 @@ class NetworkConfig:
             The fields above override the same keys of the file.
         low_latency: Zenoh's low-latency unicast transport (see
             :class:`~telerehab.link.zenoh_transport.ZenohConfig`); both sides must set it.
-            It shortens every hop of the link, which a lockstep run across processes waits on
-            twice per tick pair.
     """
 
     mode: Literal["peer", "client"] = "peer"
@@ -128,8 +126,6 @@ class LinkConfig:
         impairment: delay, jitter and loss added to what this side *sends* (the master's
             impairment is the command direction, the slave's the feedback direction).
         late_after_s: a received message older than this counts as late [s].
-        watchdog_timeout_s: no valid message from the peer for this long is a lost link: the
-            slave goes to safe hold, the master shows the link as down [s].
         lockstep_peer_timeout_s: in lockstep, longest wall-clock wait for the peer's next frame
             before the run fails [s].
         start_timeout_s: longest wait for the peer to appear at start-up [s].
@@ -140,22 +136,24 @@ class LinkConfig:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
     late_after_s: float = bounded(0.1, gt=0.0, le=3600.0)
-    watchdog_timeout_s: float = bounded(0.05, ge=0.002, le=10.0)
     lockstep_peer_timeout_s: float = bounded(10.0, gt=0.0, le=3600.0)
     start_timeout_s: float = bounded(30.0, gt=0.0, le=86400.0)
     security: SecurityConfig = field(default_factory=SecurityConfig)
 
-    def receiver(self, tick_period_s: float) -> ReceiverConfig:
+    def receiver(self, tick_period_s: float, peer_lost_after_s: float) -> ReceiverConfig:
         """How this side's receiver judges the peer's messages.
 
         Args:
             tick_period_s: the loop period [s].
+            peer_lost_after_s: the side's own lost-link timeout (the slave's
+                ``safety.watchdog_timeout_s``, the master's ``feedback_timeout_s``): a
+                restarted peer's stream takes over after the current one is silent this long [s].
         """
         return ReceiverConfig(
             self.session_id,
             tick_period_s=tick_period_s,
             deadline_s=self.late_after_s,
-            takeover_silence_s=self.watchdog_timeout_s,
+            takeover_silence_s=peer_lost_after_s,
         )
 
     def __post_init__(self) -> None:

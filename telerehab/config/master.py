@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Final, Literal
 
 from telerehab.config.link import (
     DEFAULT_SLAVE_ENDPOINT,
@@ -17,6 +17,7 @@ from telerehab.config.link import (
 from telerehab.config.loader import from_mapping, load_toml
 from telerehab.config.passivity import PassivityConfig
 from telerehab.errors import ConfigError
+from telerehab.link.receiver import PEER_SILENCE_MAX_S, PEER_SILENCE_MIN_S
 from telerehab.validation import bounded, check_fields
 
 OperatorKind = Literal["therapist", "replay"]
@@ -62,21 +63,18 @@ class DeviceConfig:
     labelled as choices, not data.
 
     Attributes:
-        moving_mass_kg: apparent handle mass along the axis in [kg] (0.5: linkage and handle of a
-            counterbalanced parallel device; desktop devices are 0.05–0.2 kg, large ones 0.5–1).
-        damping_n_s_m: viscous damping of the mechanism and motors in [N·s/m] (1.5: "low
-            friction"; about what amplifier back-EMF and cable drives give).
-        coulomb_friction_n: dry friction along the axis in [N] (0.1; 0 disables it).
-        workspace_m: (lower, upper) hardware stops along the axis in [m], 0 = the handle's start
-            (-0.10, 0.30): 0.40 m of travel, 0.30 m on the opening side, which covers the
-            drawer's 0.25 m at position scale 1 with 50 mm to spare.
+        moving_mass_kg: apparent handle mass along the axis [kg], in (0, 10].
+        damping_n_s_m: viscous damping of the mechanism and motors [N·s/m], in [0, 100].
+        coulomb_friction_n: dry friction along the axis [N], in [0, 10]; 0 disables it.
+        workspace_m: (lower, upper) hardware stops along the axis [m], 0 = the handle's start,
+            each in [-2, 2].
         home_position_m: where the handle starts, in [m] (inside the workspace).
-        wall_stiffness_n_m: stiffness of the hardware stop in [N/m] (100 kN/m: 0.4 mm under a
-            40 N pull; as stiff as a 1 ms semi-implicit step allows with margin, m/dt² = 500 kN/m).
-        wall_damping_n_s_m: damping of the stop while penetrated in [N·s/m] (200: ζ ≈ 0.45; the
-            stop only pushes out, never pulls the handle in).
-        max_force_n: largest continuous force the motors can render along the axis in [N]
-            (18 N; requests beyond it are clipped and counted).
+        wall_stiffness_n_m: stiffness of the hardware stop [N/m], in (0, 1e6] and at most
+            m/dt² (:func:`device_stability_problem`).
+        wall_damping_n_s_m: damping of the stop while penetrated [N·s/m], in [0, 5000] and at
+            most m/dt; the stop only pushes out, never pulls the handle in.
+        max_force_n: largest continuous force the motors render along the axis [N], in
+            (0, 200]; requests beyond it are clipped and counted.
         max_speed_m_s: the device's safety stop in [m/s]: above it the motors render nothing
             (as a driver's velocity fault would), the handle still moves freely.
     """
@@ -113,9 +111,7 @@ class ReflectionConfig:
         position_scale: slave displacement = position_scale × master displacement from the
             master's start; velocities scale the same (1 = the seed's setup).
         force_filter_hz: cut-off of the first-order low-pass on the received F_e before it is
-            rendered [Hz], as a haptic interface filters its force signal. Unfiltered, the
-            drawer's stick-slip friction steps (about 3 N) on the 0.5 kg handle set up a
-            ~100 Hz limit cycle through the two-tick loop.
+            rendered [Hz], in (0, 1000]. See docs/config.md.
     """
 
     force_scale: float = bounded(1.0, gt=0.0, le=10.0)
@@ -138,7 +134,7 @@ class ReferenceConfig:
         full_opening_m: where every reference ends, in [m] (the drawer's travel, 0.25 m).
         start_s: (low, high) wait at rest before the motion starts, in [s].
         duration_s: (low, high) time from the start of the motion to its end, pauses included,
-            in [s] (5–7.5 s: with the wait, a 10 s trial has ≥ 1.5 s left to settle).
+            [s], each in (0, 60].
         max_via_points: largest number of speed changes inside a motion (0 = one smooth opening).
         pause_probability: chance that a via-point is a pause (the reference stops there).
         pause_s: (low, high) length of a pause in [s].
@@ -178,11 +174,9 @@ class TherapistPopulationConfig:
     same name; see that class for what each means.
 
     Attributes:
-        visual_delay_s: visuomotor delay τ_v in [s] (0.12–0.22: visually guided corrections of
-            the arm start 100–250 ms after the stimulus).
+        visual_delay_s: visuomotor delay τ_v [s], each in [0, 1].
         anticipation_s: how far ahead of now the person follows the known reference, in [s].
-        arm_stiffness_n_m: arm stiffness K_arm along the axis in [N/m] (200–500: the low end of
-            measured endpoint stiffness, relaxed grasp, 150–600 N/m).
+        arm_stiffness_n_m: arm stiffness K_arm along the axis [N/m], each in (0, 5000].
         arm_damping_ratio: ζ of the arm, B_arm = 2ζ√(K_arm·m_limb).
         limb_mass_kg: effective hand–forearm mass, used only to turn ζ into B_arm, in [kg].
         correction_gain: proportional gain on the delayed visual error [m/m].
@@ -241,6 +235,13 @@ class ReplayConfig:
         check_fields(self)
 
 
+MOVED_MASTER_KEYS: Final = {
+    "link.watchdog_timeout_s": "the master's limit on the feedback's age is feedback_timeout_s "
+    "(top level); the watchdog is the slave's safety.watchdog_timeout_s",
+}
+"""Keys of earlier master files → where they went; such a key is refused, naming the new one."""
+
+
 @dataclass(frozen=True, slots=True)
 class MasterConfig:
     """Everything the therapist-side process needs; loaded from TOML by `load_master_config`.
@@ -257,6 +258,10 @@ class MasterConfig:
             command direction.
         clock: real time or lockstep.
         passivity: time-domain passivity control of the force reflection (the master's PC).
+        feedback_timeout_s: feedback older than this is not rendered and the link is shown
+            down; also how long a slave's stream must be silent before a restarted slave's
+            stream takes over [s], in [0.002, 10]. (The slave's watchdog is its own
+            ``safety.watchdog_timeout_s``.)
         push_after_reference_n: once their reference has ended, the simulated therapist pushes
             this much more into the drawer and holds (the delay sweep's stiff-contact
             condition, :class:`~telerehab.teleoperator.operators.contact.KeepPushing`) [N];
@@ -278,6 +283,7 @@ class MasterConfig:
     clock: ClockConfig = field(default_factory=ClockConfig)
     passivity: PassivityConfig = field(default_factory=PassivityConfig)
     push_after_reference_n: float = bounded(0.0, ge=0.0, le=50.0)
+    feedback_timeout_s: float = bounded(0.05, ge=PEER_SILENCE_MIN_S, le=PEER_SILENCE_MAX_S)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -321,7 +327,7 @@ def master_config_from_mapping(
         ConfigError: naming the source, field, value and allowed range (a
             ``CertificateError`` for the secure link's files).
     """
-    cfg = from_mapping(MasterConfig, data, source)
+    cfg = from_mapping(MasterConfig, data, source, MOVED_MASTER_KEYS)
     link = secure_link_from_file(cfg.link, "master", source, base_dir)
     if link is not cfg.link:
         cfg = dataclasses.replace(cfg, link=link)

@@ -24,15 +24,12 @@ class PassivityConfig:
         force_filter_hz: the slave PC accounts power with F_s low-passed at this corner [Hz],
             the force as the master renders it (``reflection.force_filter_hz``, 30 Hz).
         energy_use_time_s: τ: when energy is short, a PC lets out at most (what is left)/τ per
-            second, so the output fades smoothly instead of switching every tick; must be at
-            least the control period for the guarantee (the loader's bound keeps it > 0).
+            second [s], in (0, 10]; at least the control period for the passivity guarantee.
         max_drift_speed_m_s: with TDPA on, the slave's drift compensation adds at most this
             speed [m/s] (it catches up with the master without lunging when energy returns).
         injection_damping_n_s_m: with TDPA on, a damper b inside the network at the master port:
-            the handle feels F_sd + b·v_m, so moving it puts b·v_m² into the network. That is
-            the energy the slave spends opening the drawer at long delays: without it the only
-            inflow is the reflected force times the handle's speed, which arrives one round trip
-            after the slave needed it, and the energy-limited slave falls behind [N·s/m].
+            the handle feels F_sd + b·v_m, putting b·v_m² into the network [N·s/m], in
+            [0, 1e4]. Why: docs/config.md.
     """
 
     mode: PassivityMode = "off"

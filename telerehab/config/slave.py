@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Final, Literal
 
 from telerehab.config.link import (
     DEFAULT_SLAVE_ENDPOINT,
@@ -17,6 +17,7 @@ from telerehab.config.link import (
 from telerehab.config.loader import from_mapping, load_toml
 from telerehab.config.passivity import PassivityConfig
 from telerehab.errors import ConfigError
+from telerehab.link.receiver import PEER_SILENCE_MAX_S, PEER_SILENCE_MIN_S
 from telerehab.validation import bounded, check_fields
 
 ControlMode = Literal["rmkt_impedance", "rmkt_admittance", "tmkt"]
@@ -185,16 +186,13 @@ class ControllerConfig:
         tmkt_drift_gain_1_s: in TMKT the reference speed is the master's speed plus this gain
             times the position drift between the master's (re-anchored) position and the
             reference, so losses and limits do not leave a lasting offset [1/s]; 0 = off.
-        tmkt_resume_speed_m_s: in TMKT, when the *same* master stream comes back after a hold
-            (a link outage), the slave keeps the master's position mapping and the drift term
-            brings it back to the master at most this fast [m/s], so the master's motion during
-            the outage is not lost and the hold is released without a jump or a lunge; 0 =
-            re-anchor instead (the motion is dropped). A new stream (a restarted or another
-            master) is always re-anchored.
+        tmkt_resume_speed_m_s: in TMKT, when the same master stream comes back after a hold,
+            the largest speed at which the drift term brings the slave back to the master's
+            position mapping [m/s], in [0, 0.3]; 0 = re-anchor instead. A new stream is always
+            re-anchored. See docs/config.md.
         tmkt_command_filter_hz: cut-off of the first-order low-pass on the master's velocity
-            command in TMKT [Hz]. The reference acceleration is the derivative of the filtered
-            command; differencing the raw command fed tick-to-tick steps back through F_e
-            (the drawer's inertial reaction) and made the force loop chatter at ~250 Hz.
+            command in TMKT [Hz], in (0, 500]; the reference acceleration is the derivative of
+            the filtered command. See docs/config.md.
     """
 
     mode: ControlMode = "tmkt"
@@ -222,11 +220,8 @@ class SafetyConfig:
     Attributes:
         max_force_n: largest interaction force the slave will push with, along the task axis [N].
         max_speed_m_s: largest end-effector reference speed [m/s].
-        tmkt_max_speed_m_s: in TMKT the reference speed is capped lower [m/s]: a remote
-            therapist learns of a contact one round trip late, and the impact on a stiff contact
-            grows with the approach speed (measured in the delay sweep's blocked drawer: about
-            90 N at 0.27 m/s, 76 N at 0.22 m/s, 50 N at 0.12 m/s). The demonstrations at low
-            delay peak near 0.09 m/s.
+        tmkt_max_speed_m_s: the reference speed limit in TMKT, applied with ``max_speed_m_s``
+            (the lower of the two counts) [m/s], in (0, 2]. Why it is lower: docs/config.md.
         max_accel_m_s2: largest reference acceleration fed forward [m/s²].
         axis_range_m: soft limits of the reference along the task axis [m] (0 = home, the
             closed drawer); set just beyond the drawer's travel so the end stops are met slowly.
@@ -238,6 +233,9 @@ class SafetyConfig:
         joint_velocity_scale: fraction of each joint's rated speed that is allowed.
         joint_margin_rad: distance from a joint limit at which the slave starts pushing back [rad].
         torque_scale: fraction of each actuator's torque range that may be used.
+        watchdog_timeout_s: no valid command from the master for this long holds the slave
+            (safe hold); also how long a master's stream must be silent before a restarted
+            master's stream takes over [s], in [0.002, 10].
     """
 
     max_force_n: float = bounded(60.0, gt=0.0, le=500.0)
@@ -252,6 +250,7 @@ class SafetyConfig:
     joint_velocity_scale: float = bounded(1.0, gt=0.0, le=1.0)
     joint_margin_rad: float = bounded(0.1, ge=0.0, le=0.5)
     torque_scale: float = bounded(1.0, gt=0.0, le=1.0)
+    watchdog_timeout_s: float = bounded(0.05, ge=PEER_SILENCE_MIN_S, le=PEER_SILENCE_MAX_S)
 
     def speed_limit_m_s(self, mode: str) -> float:
         """The reference speed limit in a control mode (TMKT: the lower of the two) [m/s]."""
@@ -268,6 +267,12 @@ class SafetyConfig:
                 )
         if not self.axis_range_m[0] < self.axis_range_m[1]:
             raise ConfigError(f"axis_range_m = {self.axis_range_m!r}: must be (lower, upper)")
+
+
+MOVED_SLAVE_KEYS: Final = {
+    "link.watchdog_timeout_s": "the watchdog is a safety setting now: safety.watchdog_timeout_s",
+}
+"""Keys of earlier slave files → where they went; such a key is refused, naming the new one."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,7 +300,10 @@ class SlaveConfig:
 def slave_config_from_mapping(
     data: dict[str, object], source: str, base_dir: Path | None = None
 ) -> SlaveConfig:
-    """Validate a parsed mapping into a SlaveConfig, including the TDE stability bound.
+    """Validate a parsed mapping into a SlaveConfig.
+
+    The TDE stability bound on an explicit M̄ needs the robot's model and is checked where the
+    robot is built (:func:`telerehab.robot.bounds.check_tde_bound`), not here.
 
     With ``link.security`` on, its paths are resolved and the patient's certificate is checked
     (:func:`~telerehab.config.link.secure_link_from_file`).
@@ -309,8 +317,7 @@ def slave_config_from_mapping(
         ConfigError: naming the source, field, value and allowed range (a
             ``CertificateError`` for the secure link's files).
     """
-    cfg = from_mapping(SlaveConfig, data, source)
-    _check_tde_bound(cfg, source)
+    cfg = from_mapping(SlaveConfig, data, source, MOVED_SLAVE_KEYS)
     link = secure_link_from_file(cfg.link, "slave", source, base_dir)
     if link is not cfg.link:
         cfg = dataclasses.replace(cfg, link=link)
@@ -324,19 +331,4 @@ def load_slave_config(path: str | Path) -> SlaveConfig:
         ConfigError: one line naming the file, the field, the value and what is allowed.
     """
     return slave_config_from_mapping(load_toml(path), str(path), Path(path).parent)
-
-
-def _check_tde_bound(cfg: SlaveConfig, source: str) -> None:
-    """Reject an explicit M̄ outside 0 < M̄_ii < 2·min_q M_ii(q) (references.md §2)."""
-    if not cfg.controller.tde.mbar_kg_m2:
-        return
-    from telerehab.robot.bounds import tde_mbar_bound
-
-    bound = tde_mbar_bound(cfg)
-    for i, (value, limit) in enumerate(zip(cfg.controller.tde.mbar_kg_m2, bound, strict=True)):
-        if not 0.0 < value < limit:
-            raise ConfigError(
-                f"{source}: controller.tde.mbar_kg_m2[{i}] = {value}: must be > 0 and < {limit:.6g}"
-                " (twice the smallest M_ii over the workspace; larger diverges)"
-            )
 

@@ -80,10 +80,10 @@ class SessionRecorder:
         idle_end_s: float = DEFAULT_IDLE_END_S,
         max_pending_rows: int = DEFAULT_MAX_PENDING_ROWS,
     ) -> None:
-        if not (math.isfinite(idle_end_s) and idle_end_s > cfg.link.watchdog_timeout_s):
+        if not (math.isfinite(idle_end_s) and idle_end_s > cfg.safety.watchdog_timeout_s):
             raise DatasetError(
                 f"SessionRecorder: idle_end_s = {idle_end_s!r}; allowed: > the watchdog "
-                f"timeout {cfg.link.watchdog_timeout_s} s"
+                f"timeout {cfg.safety.watchdog_timeout_s} s"
             )
         self.dataset = dataset
         self.idle_end_s = idle_end_s

@@ -91,10 +91,11 @@ class SlaveSide:
         self.dt_s = cfg.sim.timestep_s
         link = cfg.link
         self.session_id = link.session_id
-        self.inbox = Inbox(LinkReceiver.for_commands(link.receiver(self.dt_s)), realtime)
+        receiver = link.receiver(self.dt_s, cfg.safety.watchdog_timeout_s)
+        self.inbox = Inbox(LinkReceiver.for_commands(receiver), realtime)
         self.epoch = secrets.randbits(62)
         self.table = SignalTable(SLAVE_COLUMNS, capacity_ticks)
-        self.watchdog_timeout_s = link.watchdog_timeout_s
+        self.watchdog_timeout_s = cfg.safety.watchdog_timeout_s
         self.drift_gain_1_s = cfg.controller.tmkt_drift_gain_1_s
         self._engaged = False
         self._offset_m = 0.0

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from telerehab.config.slave import SlaveConfig
 from telerehab.errors import SceneError
-from telerehab.robot.bounds import default_mbar
+from telerehab.robot.bounds import check_tde_bound, default_mbar
 from telerehab.robot.rehab_sim import RehabSim
 from telerehab.robot.robot_model import RobotDynamics, build_pinocchio_model
 from telerehab.robot.safety import SafetyLayer
@@ -103,9 +103,16 @@ class SlaveStation:
 
     Args:
         cfg: the validated slave configuration.
+        source: where ``cfg`` came from, named if its explicit TDE gain M̄ breaks the
+            stability bound (checked here, where the robot's model is built).
+
+    Raises:
+        ConfigError: ``controller.tde.mbar_kg_m2`` is beyond the bound
+            (:func:`~telerehab.robot.bounds.check_tde_bound`).
     """
 
-    def __init__(self, cfg: SlaveConfig) -> None:
+    def __init__(self, cfg: SlaveConfig, source: str = "slave config") -> None:
+        check_tde_bound(cfg, source)
         self.cfg = cfg
         self.sim = RehabSim(cfg)
         mj = self.sim.model

@@ -69,7 +69,7 @@ class MasterSide:
 
     Each tick: the feedback due is checked by the receiver; the force to render is the latest
     measured F_e scaled (direct force reflection), or nothing when the feedback is older than
-    the watchdog timeout (a stale force is not rendered); the operator sees the latest drawer
+    ``feedback_timeout_s`` (a stale force is not rendered); the operator sees the latest drawer
     position the feedback carried and pushes the handle; the device moves; the command carries
     the handle's motion scaled into the slave's workspace.
 
@@ -95,10 +95,11 @@ class MasterSide:
         self.reflection = ForceReflection(cfg.reflection, self.device.position_m)
         link = cfg.link
         self.session_id = link.session_id
-        self.inbox = Inbox(LinkReceiver.for_feedback(link.receiver(self.dt_s)), realtime)
+        receiver = link.receiver(self.dt_s, cfg.feedback_timeout_s)
+        self.inbox = Inbox(LinkReceiver.for_feedback(receiver), realtime)
         self.epoch = secrets.randbits(62)
         self.table = SignalTable(MASTER_COLUMNS, capacity_ticks)
-        self.watchdog_timeout_s = link.watchdog_timeout_s
+        self.feedback_timeout_s = cfg.feedback_timeout_s
         self._link_up = False
         self._seq = 0
         self._first_tick: int | None = None
@@ -135,7 +136,7 @@ class MasterSide:
         if self._first_tick is None and fb is not None:
             self._start(tick, fb)
         age_s = now_s - inbox.latest_time_s  # inbox.age_s(now_s), without the call
-        up = fb is not None and age_s < self.watchdog_timeout_s
+        up = fb is not None and age_s < self.feedback_timeout_s
         if up != self._link_up:
             self._link_up = up
             _LOG.log(

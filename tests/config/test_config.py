@@ -50,17 +50,13 @@ def test_bad_configs_name_file_field_value_and_allowed(tmp_path: Path, text: str
         assert piece in msg
 
 
-def test_tde_gain_beyond_the_stability_bound_is_rejected(tmp_path: Path) -> None:
+def test_tde_gain_beyond_the_stability_bound_is_not_checked_on_load(tmp_path: Path) -> None:
+    """Loading needs no robot model: the bound is checked where the station is built."""
     bound = tde_mbar_bound(SlaveConfig())
     too_big = list(0.5 * b for b in bound)
     too_big[6] = 1.01 * bound[6]
     path = write(tmp_path, f"[controller.tde]\nmbar_kg_m2 = {too_big}\n")
-    with pytest.raises(ConfigError, match=r"mbar_kg_m2\[6\].*must be > 0 and <"):
-        load_slave_config(path)
-    ok = list(0.5 * b for b in bound)
-    path = write(tmp_path, f"[controller.tde]\nmbar_kg_m2 = {ok}\n")
-    assert load_slave_config(path).controller.tde.mbar_kg_m2[6] == pytest.approx(ok[6])
-
+    assert load_slave_config(path).controller.tde.mbar_kg_m2[6] == pytest.approx(too_big[6])
 
 def test_missing_file_is_named(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="nothere.toml: config file not found"):

@@ -64,7 +64,7 @@ def watchdog_margins(watchdog_timeout_s: float, dt_s: float) -> WatchdogMargins:
 
 def watchdog_timeout_s(slave: SlaveConfig) -> float:
     """The slave's watchdog timeout [s]: the one place this experiment reads it."""
-    return slave.link.watchdog_timeout_s
+    return slave.safety.watchdog_timeout_s
 
 
 @dataclass(frozen=True, slots=True)
