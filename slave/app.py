@@ -18,6 +18,7 @@ from telerehab.process import (
     stop_on_signals,
     tick_budget,
 )
+from telerehab.robot.bounds import check_tde_bound
 from telerehab.robot.recording import RecordingSlave, SessionRecorder
 from telerehab.robot.side import SlaveSide
 from telerehab.side_options import add_link_options, add_rerun_options, apply_overrides
@@ -125,6 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from telerehab.viz import parse_sink_spec
 
         cfg = load_slave_config(args.config) if args.config else SlaveConfig()
+        check_tde_bound(cfg, args.config or "built-in slave config")  # names the file
         with stop_on_signals() as stop:
             report = run_slave(
                 apply_overrides(cfg, args), duration_s=args.duration_s,

@@ -453,8 +453,8 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
         default="0,5,10,20,50,100,200,400",
         help="one-way delays in each direction [ms], comma-separated",
     )
-    sweep.add_argument("--jitter-pct", type=float, default=10.0, help="jitter, % of the delay")
-    sweep.add_argument("--loss-pct", type=float, default=2.0, help="Bernoulli loss [%]")
+    sweep.add_argument("--jitter-pct", type=float, default=10.0, help="jitter, %% of the delay")
+    sweep.add_argument("--loss-pct", type=float, default=2.0, help="Bernoulli loss [%%]")
     sweep.add_argument("--passivity", default="off,tdpa", help="off, tdpa or off,tdpa")
     sweep.add_argument("--trials", type=int, default=3, help="demonstrations per point")
     sweep.add_argument("--seed", type=int, default=0)

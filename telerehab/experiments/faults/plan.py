@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Final, Literal, get_args
 
 from telerehab.errors import ConfigError, TelerehabError
+from telerehab.validation import bounded, check_fields
 
 FaultName = Literal[
     "master_crash",
@@ -54,27 +55,27 @@ class FaultsConfig:
         start_timeout_s: longest wait for a process or an event [s].
     """
 
-    seed: int = 0
+    seed: int = bounded(0, ge=0)
     faults: tuple[FaultName, ...] = FAULTS
-    participant: int = 1
-    trial_s: float = 12.0
-    hold_margin_ticks: int = 2
-    trigger_drawer_m: float = 0.08
-    flap_start_s: float = 3.0
-    flap_down_s: float = 0.2
-    flap_up_s: float = 0.3
-    flap_cycles: int = 5
+    participant: int = bounded(1, ge=0)
+    trial_s: float = bounded(12.0, ge=8.0, le=60.0)
+    hold_margin_ticks: int = bounded(2, ge=0)
+    trigger_drawer_m: float = bounded(0.08, gt=0.0, lt=FULL_OPENING_M)
+    flap_start_s: float = bounded(3.0, ge=0.0)
+    flap_down_s: float = bounded(0.2, gt=0.0)
+    flap_up_s: float = bounded(0.3, gt=0.0)
+    flap_cycles: int = bounded(5, ge=1)
     delay_steps_s: tuple[tuple[float, float], ...] = (
         (2.0, 0.03),
         (3.0, 0.1),
         (4.0, 0.3),
         (5.5, 0.0),
     )
-    burst_p_good_to_bad: float = 0.001
-    burst_p_bad_to_good: float = 0.01
+    burst_p_good_to_bad: float = bounded(0.001, gt=0.0, le=1.0)
+    burst_p_bad_to_good: float = bounded(0.01, gt=0.0, le=1.0)
     clock_jumps_s: tuple[tuple[float, float], ...] = ((3.0, 5.0), (6.0, -5.0))
-    router_down_s: float = 0.5
-    start_timeout_s: float = 60.0
+    router_down_s: float = bounded(0.5, gt=0.0, le=60.0)
+    start_timeout_s: float = bounded(60.0, gt=0.0, le=3600.0)
 
     def __post_init__(self) -> None:
         """Validate the fault names and the numbers.
@@ -82,24 +83,13 @@ class FaultsConfig:
         Raises:
             ConfigError: naming the field, the value and what is allowed.
         """
+        check_fields(self)
         bad = [f for f in self.faults if f not in FAULTS]
         if bad or not self.faults or len(set(self.faults)) != len(self.faults):
             raise ConfigError(
                 f"faults = {','.join(self.faults)!r}: unknown or repeated; available: "
                 f"{', '.join(FAULTS)}"
             )
-        if self.seed < 0 or self.participant < 0 or self.hold_margin_ticks < 0:
-            raise ConfigError("seed, participant and hold_margin_ticks must be >= 0")
-        for name in ("trial_s", "flap_down_s", "flap_up_s", "router_down_s", "start_timeout_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"{name} = {value!r}: must be a finite number > 0")
-        if not 8.0 <= self.trial_s <= 60.0:
-            raise ConfigError(f"trial_s = {self.trial_s}: allowed 8 … 60 s (the references)")
-        if not 0.0 < self.trigger_drawer_m < FULL_OPENING_M:
-            raise ConfigError(f"trigger_drawer_m = {self.trigger_drawer_m}: allowed (0, 0.24) m")
-        if self.flap_cycles < 1:
-            raise ConfigError(f"flap_cycles = {self.flap_cycles}: must be >= 1")
 
     def outages_s(self) -> tuple[tuple[float, float], ...]:
         """The link-flapping cuts as ``(start_s, end_s)`` windows of session time."""
