@@ -70,6 +70,7 @@ class NetworkConfig:
         )
 
     def __post_init__(self) -> None:
+        check_fields(self)
         self.zenoh()
 
 
@@ -99,6 +100,7 @@ class SecurityConfig:
     verify_name: bool = True
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.enabled:
             for name in ("ca", "cert", "key"):
                 if not getattr(self, name):
@@ -300,8 +302,8 @@ class ClockConfig:
     wall_clock_steps_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
+        check_wall_clock_steps(self.wall_clock_steps_s)  # first: it names at_s and jump_s
         check_fields(self)
-        check_wall_clock_steps(self.wall_clock_steps_s)
 
 
 def with_overrides(
