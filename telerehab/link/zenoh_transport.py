@@ -348,6 +348,10 @@ class ZenohSubscription(Subscription):
         if not self._closed:
             self._closed = True
             self._subscriber.undeclare()  # type: ignore[no-untyped-call]  # untyped in stub
+            if self._watchdog is not None and self._watchdog is not threading.current_thread():
+                # Joined, not left to interpreter exit: a daemon thread still alive then is
+                # ended inside the runtime's finalisation, which can abort the process.
+                self._watchdog.join(timeout=2 * WATCHDOG_PERIOD_S)
 
 
 class ZenohTransport(Transport):
