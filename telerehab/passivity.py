@@ -15,8 +15,9 @@ duplicated packet never lowers them). The network is passive when what comes out
 never exceeds what went in at the other (delayed):
 
 - slave (admittance-type PC on the velocity): with v_md the desired velocity and F_s the force
-  (low-passed as the master renders it), when the tentative output power F_s·v_md exceeds
-  (E_in^M(k − D_f) − E_out^S(k−1) + E_tol)/τ, v_ref = that allowed power / F_s;
+  (the raw last measurement: no filter inside the observed port), when the tentative output
+  power F_s·v_md exceeds (E_in^M(k − D_f) − E_out^S(k−1) + E_tol)/τ, v_ref = that allowed
+  power / F_s;
 - master (impedance-type PC, a variable damper): when −F_sd·v_m exceeds
   (E_in^S(k − D_b) − E_out^M(k−1) + E_tol)/τ, F_m = F_sd + α v_m with α the damping that brings
   the output power down to the allowed one, clamped to ``max_damping_n_s_m`` but always allowed

@@ -25,6 +25,9 @@ CONTACT_COLUMNS: Final = ("force_n", "drawer_m")
 _TRACKING_COLUMNS: Final = ("error_m", "off_axis_m")
 _LINK_COLUMNS: Final = ("cmd_position_m", "cmd_velocity_m_s", "cmd_age_s", "hold")
 _PASSIVITY_COLUMNS: Final = ("energy_in_j", "energy_out_j", "pc_dissipated_j")
+GUARD_COLUMNS: Final = ("force_limit_active", "speed_limit_active")
+"""1.0 at the ticks at which the safety layer's force or speed limit acted on the reference: a
+point held under the limits by these is not judged stable (docs/stability.md)."""
 
 SLAVE_COLUMNS: Final = (
     *STATE_COLUMNS,
@@ -32,12 +35,15 @@ SLAVE_COLUMNS: Final = (
     *_TRACKING_COLUMNS,
     *_LINK_COLUMNS,
     "limits_active",
+    *GUARD_COLUMNS,
     "accepted",
     *_PASSIVITY_COLUMNS,
 )
 """Columns of the slave's signal table: what was applied (after safety), per tick."""
 
 STATION_COLUMNS: Final = tuple(
-    c for c in SLAVE_COLUMNS if c not in (*_LINK_COLUMNS, "accepted", *_PASSIVITY_COLUMNS)
+    c
+    for c in SLAVE_COLUMNS
+    if c not in (*_LINK_COLUMNS, *GUARD_COLUMNS, "accepted", *_PASSIVITY_COLUMNS)
 )
 """The slave station's own applied state, without the link's and passivity's columns."""

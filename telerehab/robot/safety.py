@@ -95,6 +95,14 @@ class LimitMonitor:
                 self._in_episode[limit] = False
                 log.info("safety limit %s released at t=%.3f s", limit.label, time_s)
 
+    @property
+    def acting(self) -> list[bool]:
+        """Whether each limit acted at the last tick, indexed by :class:`Limit` (read only).
+
+        The monitor's own list, not a copy: the slave records two of its entries every tick.
+        """
+        return self._acting_now
+
     def any_active(self) -> bool:
         """Whether any limit acted at the last tick."""
         return any(self._acting_now)

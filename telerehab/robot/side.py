@@ -23,6 +23,7 @@ from telerehab.link.messages import (
 from telerehab.link.receiver import LinkReceiver, LinkStats
 from telerehab.passivity import SlavePassivity
 from telerehab.robot.columns import SLAVE_COLUMNS
+from telerehab.robot.safety import Limit
 from telerehab.robot.station import SlaveStation, StationState
 from telerehab.timing.clock import WallClock
 
@@ -35,6 +36,8 @@ _SAFE_HOLD: Final = int(FeedbackFlags.SAFE_HOLD)
 _LIMIT_ACTIVE: Final = int(FeedbackFlags.LIMIT_ACTIVE)
 _PASSIVITY: Final = int(FeedbackFlags.PASSIVITY)
 _RECORDING: Final = int(FeedbackFlags.RECORDING)
+_FORCE_LIMIT: Final = int(Limit.FORCE)
+_SPEED_LIMIT: Final = int(Limit.SPEED)
 
 
 def _clip(value: float, limit: float) -> float:
@@ -90,9 +93,9 @@ class SlaveSide:
         """The passivity controller on the velocity command (it only observes when off)."""
         self._pc_on = cfg.passivity.enabled
         self._force_n = 0.0
-        # The PC accounts the port power with the force low-passed as the master renders it,
-        # so both ends of the channel see the same force signal (and its noise does not chatter).
-        self._pc_alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.passivity.force_filter_hz * self.dt_s)
+        """The last raw wrist force [N]: the port power is accounted with it, not with the
+        master's low-passed copy, so that no filter sits inside the observed channel."""
+        self._guard = self.station.safety.monitor.acting
         wall = WallClock(cfg.clock.wall_clock_steps_s)
         self.wall_clock: WallClock | None = wall if wall.stepped else None
         """The stepped wall clock of a fault test (``clock.wall_clock_steps_s``), else None."""
@@ -191,8 +194,9 @@ class SlaveSide:
         self.last_state = state
         # The port's power with the reference speed the safety layer let through.
         self.passivity.account(-self._force_n, state.sd_ref_m_s)
-        self._force_n += self._pc_alpha * (state.force_n - self._force_n)
+        self._force_n = state.force_n
         port = self.passivity.port
+        guard = self._guard
         flags = 0
         if not self._engaged:
             flags |= _SAFE_HOLD
@@ -220,6 +224,8 @@ class SlaveSide:
                 age_s if cmd is not None else float("nan"),
                 0.0 if self._engaged else 1.0,
                 1.0 if state.limits_active else 0.0,
+                1.0 if guard[_FORCE_LIMIT] else 0.0,
+                1.0 if guard[_SPEED_LIMIT] else 0.0,
                 float(inbox.accepted),
                 port.e_in_j,
                 port.e_out_j,

@@ -112,7 +112,10 @@ class MasterSide:
         self.passivity = MasterPassivity(cfg.passivity, self.dt_s)
         """The passivity controller (variable damper) on the rendered force."""
         self._pc_on = cfg.passivity.enabled
-        self._injection_b = cfg.passivity.injection_damping_n_s_m if self._pc_on else 0.0
+        # The master-port damper: with TDPA, and alone in the ``off_damped`` ablation.
+        self._injection_b = (
+            cfg.passivity.injection_damping_n_s_m if cfg.passivity.damped else 0.0
+        )
         self._flags = _ENABLE | (int(CommandFlags.PASSIVITY) if self._pc_on else 0)
 
     def stats(self) -> LinkStats:
@@ -150,8 +153,8 @@ class MasterSide:
         rendered = self.reflection.render_n(self._force_f)
         device = self.device
         # The port is observed in both modes; the PC acts only with TDPA on. F_m opposes
-        # positive motion of the handle: minus the force rendered on it. With TDPA on, the
-        # network's own damper (``injection_damping_n_s_m``) is part of F_sd.
+        # positive motion of the handle: minus the force rendered on it. With TDPA on (and in
+        # ``off_damped``), the network's own damper (``injection_damping_n_s_m``) is part of F_sd.
         if fb is not None:
             self.passivity.port.receive(fb.energy_in_j, fb.energy_out_j)
         v_m = device.velocity_m_s
