@@ -258,7 +258,7 @@ def run_sweep(args: argparse.Namespace) -> int:
         f"({jobs} at a time)"
     )
     for mode, delay in report["smallest_unstable_delay_ms"].items():
-        verdict = "stable at every delay" if delay is None else f"first unstable at {delay:g} ms"
+        verdict = "stable at every delay" if delay is None else f"first not stable at {delay:g} ms"
         print(f"passivity {mode}: {verdict}")
     print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
     if spec.startswith("save="):
@@ -455,7 +455,12 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     )
     sweep.add_argument("--jitter-pct", type=float, default=10.0, help="jitter, %% of the delay")
     sweep.add_argument("--loss-pct", type=float, default=2.0, help="Bernoulli loss [%%]")
-    sweep.add_argument("--passivity", default="off,tdpa", help="off, tdpa or off,tdpa")
+    sweep.add_argument(
+        "--passivity",
+        default="off,off_damped,tdpa",
+        help="settings, comma-separated, of off, off_damped (off with TDPA's master-port "
+        "damper) and tdpa",
+    )
     sweep.add_argument("--trials", type=int, default=3, help="demonstrations per point")
     sweep.add_argument("--seed", type=int, default=0)
     sweep.add_argument("--out", required=True, help="run folder")

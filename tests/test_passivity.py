@@ -1,14 +1,16 @@
-"""The passivity controllers keep each port's observed energy >= -E_tol and do not act when idle."""
+"""The passivity controllers stop a delayed stiff contact from creating energy, judged from the
+raw forces and velocities at both ports (not from the controllers' own observers), and do not act
+when idle."""
 
 from collections import deque
 
 import numpy as np
 import pytest
 
+from telerehab.experiments.stability import TrialSignals, energy_generated_j, judge
 from telerehab.passivity import MasterPassivity, PassivityConfig, SlavePassivity
 
 DT = 1e-3
-E_TOL = PassivityConfig().energy_tolerance_j
 
 
 def one_dof(delay_ticks: int, mode: str, seconds: float = 4.0, wall: bool = True) -> dict:
@@ -20,7 +22,7 @@ def one_dof(delay_ticks: int, mode: str, seconds: float = 4.0, wall: bool = True
     f_s = 0.0
     to_slave = deque([(0.0, 0.0, 0.0)] * delay_ticks)  # (v_m, E_in^M, E_out^M)
     to_master = deque([(0.0, 0.0, 0.0)] * delay_ticks)  # (F_s, E_in^S, E_out^S)
-    obs_m, obs_s, xs_log, vmax = [], [], [], 0.0
+    raw, xs_log, vmax = [], [], 0.0
     for _ in range(round(seconds / DT)):
         # Master: render the (delayed) slave force through the PC.
         f_fb, ein_s, eout_s = (
@@ -43,13 +45,15 @@ def one_dof(delay_ticks: int, mode: str, seconds: float = 4.0, wall: bool = True
         f_s = env
         to_master.append((f_s, spc.port.e_in_j, spc.port.e_out_j))
         xs_log.append(xs)
-        obs_m.append(mpc.port.observed_j)
-        obs_s.append(spc.port.observed_j)
+        # The raw port signals: the wall's force on the slave and its velocity; the force the
+        # master applies to the handle (−F_m) and the handle's velocity.
+        raw.append((-env, vs, -f_m, vm))
         vmax = max(vmax, abs(vm), abs(vs))
     tail = np.array(xs_log[-round(1.0 / DT) :])
+    sig = np.array(raw)
+    zeros = np.zeros(sig.shape[0])
     return {
-        "obs_m": np.array(obs_m),
-        "obs_s": np.array(obs_s),
+        "raw": TrialSignals(DT, sig[:, 0], sig[:, 1], sig[:, 2], sig[:, 3], zeros, zeros),
         "vmax": vmax,
         "xs": xs,
         "p2p": float(tail.max() - tail.min()),
@@ -58,16 +62,28 @@ def one_dof(delay_ticks: int, mode: str, seconds: float = 4.0, wall: bool = True
     }
 
 
+@pytest.mark.parametrize("delay_ticks", [5, 20, 100, 250])
+def test_without_passivity_control_the_delayed_stiff_contact_creates_energy(
+    delay_ticks: int,
+) -> None:
+    run = one_dof(delay_ticks=delay_ticks, mode="off")
+    # J out of the channel beyond what went in: 100 times what TDPA lets through (below).
+    assert energy_generated_j(run["raw"]) > 0.2
+    if delay_ticks >= 20:
+        assert not judge([run["raw"]], force_limit_n=1e9).stable
+
+
 def test_without_passivity_control_the_delayed_stiff_contact_diverges() -> None:
     run = one_dof(delay_ticks=20, mode="off")
     assert run["p2p"] > 0.005  # m: still oscillating against the wall 3 s after contact
 
 
 @pytest.mark.parametrize("delay_ticks", [5, 20, 100, 250])
-def test_with_tdpa_each_port_keeps_non_negative_energy_and_stays_bounded(delay_ticks: int) -> None:
+def test_with_tdpa_the_channel_creates_no_energy_and_comes_to_rest(delay_ticks: int) -> None:
     run = one_dof(delay_ticks=delay_ticks, mode="tdpa")
-    assert run["obs_m"].min() >= -E_TOL - 1e-12
-    assert run["obs_s"].min() >= -E_TOL - 1e-12
+    # The physics, from the raw port signals: what the PCs promise, checked without them.
+    assert energy_generated_j(run["raw"]) < 0.01  # J
+    assert judge([run["raw"]], force_limit_n=1e9).stable
     assert run["vmax"] < 1.0
     assert run["p2p"] < 0.001  # at rest against the wall
     assert run["xs"] == pytest.approx(0.1, abs=0.002)

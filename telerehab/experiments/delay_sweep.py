@@ -1,4 +1,4 @@
-"""The delay sweep: TMKT demonstration, learning and imitation at growing delays, TDPA on/off."""
+"""The delay sweep: TMKT demonstration, learning and imitation at growing delays, per passivity."""
 
 from __future__ import annotations
 
@@ -11,14 +11,9 @@ from telerehab.config.slave import SlaveConfig
 from telerehab.errors import ConfigError
 from telerehab.experiments.parallel import check_jobs, run_units
 from telerehab.experiments.report_json import json_ready, write_report
+from telerehab.experiments.stability import RULE
 from telerehab.experiments.sweep_config import SweepConfig
-from telerehab.experiments.sweep_metrics import (
-    GENERATED_ENERGY_J,
-    OSCILLATION_FORCE_N,
-    OSCILLATION_SMOOTH_S,
-    OSCILLATION_WINDOW_S,
-    Columns,
-)
+from telerehab.experiments.sweep_metrics import Columns
 from telerehab.experiments.sweep_point import SweepPoint, run_sweep_point
 from telerehab.experiments.sweep_report import report_markdown, smallest_unstable, write_figures
 
@@ -73,7 +68,7 @@ def run_delay_sweep(
     def done(index: int, result: tuple[dict[str, Any], Columns]) -> None:
         row = result[0]
         point = units[index]
-        verdict = "stable" if row["stable"] else "unstable"
+        verdict = "stable" if row["stable"] else "not stable: " + ", ".join(row["unstable_reasons"])
         note(f"{point.name}: {verdict}")
 
     results = run_units(run_sweep_point, units, jobs, done)
@@ -100,18 +95,13 @@ def run_delay_sweep(
         "jitter_pct": cfg.jitter_pct,
         "loss_pct": cfg.loss_pct,
         "force_limit_n": limit,
-        "stability_rule": (
-            "unstable if the interaction force reaches the slave's force limit, or if in the "
-            "stiff-contact trial the force still oscillates over the last "
-            f"{OSCILLATION_WINDOW_S:g} s (peak-to-peak about its "
-            f"{OSCILLATION_SMOOTH_S:g} s moving average > {OSCILLATION_FORCE_N:g} N) while the "
-            "therapist pushes steadily, or if the link generated more than "
-            f"{GENERATED_ENERGY_J:g} J (energy out of the network at both ports minus energy "
-            "in, from the port observers, which run with passivity control off too)"
-        ),
+        "stability_rule": RULE,
         "rows": rows,
         "smallest_unstable_delay_ms": {
             mode: smallest_unstable(rows, mode) for mode in cfg.passivity
+        },
+        "smallest_physically_unstable_delay_ms": {
+            mode: smallest_unstable(rows, mode, physics_only=True) for mode in cfg.passivity
         },
     }
     report = json_ready(report)

@@ -22,7 +22,7 @@ class SweepConfig:
         delays_ms: one-way delays, each direction [ms].
         jitter_pct: jitter as a percentage of the delay (uniform, order kept).
         loss_pct: Bernoulli loss [%] per direction.
-        passivity: the settings compared.
+        passivity: the settings compared (``off_damped``: the ablation of TDPA's damper).
         trials: TMKT demonstrations per delay and setting.
         participant: who demonstrates.
         seed: the sweep's seed.
@@ -39,7 +39,7 @@ class SweepConfig:
     )
     jitter_pct: float = bounded(10.0, ge=0.0, le=100.0)
     loss_pct: float = bounded(2.0, ge=0.0, lt=100.0)
-    passivity: tuple[PassivityMode, ...] = ("off", "tdpa")
+    passivity: tuple[PassivityMode, ...] = ("off", "off_damped", "tdpa")
     trials: int = bounded(3, ge=1, le=100)
     participant: int = bounded(1, ge=0)
     seed: int = 0

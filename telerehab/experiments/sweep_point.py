@@ -25,7 +25,12 @@ from telerehab.experiments.demonstrations import (
 from telerehab.experiments.imitation import run_imitation
 from telerehab.experiments.modality import demonstrations_of
 from telerehab.experiments.sweep_config import SweepConfig, link_configs
-from telerehab.experiments.sweep_metrics import Columns, contact_metrics, demo_metrics
+from telerehab.experiments.sweep_metrics import (
+    Columns,
+    contact_metrics,
+    demo_metrics,
+    point_verdict,
+)
 from telerehab.learning.errors import TrainingDataError
 from telerehab.learning.skill import LearnConfig, learn_skill, save_skill
 from telerehab.link.zenoh_transport import free_loopback_port
@@ -95,12 +100,13 @@ def run_sweep_point(point: SweepPoint) -> tuple[dict[str, Any], Columns]:
         if realtime
         else _contact_trial(mcfg, scfg, cfg)
     )
-    contact = contact_metrics(run, scfg.sim.timestep_s, limit)
+    dt = scfg.sim.timestep_s
+    contact = contact_metrics(run, dt)
     np.savez(out / "contact" / f"{name}.npz", **run)  # type: ignore[arg-type]
     row.update({f"contact_{k}": v for k, v in contact.items()})
-    row["peak_force_n"] = max(row["demo_peak_force_n"], contact["peak_force_n"])
+    gain = mcfg.reflection.force_scale / mcfg.reflection.position_scale
+    row.update(point_verdict(dataset, infos, run, dt, gain, limit))
     row["energy_dissipated_j"] = row["demo_dissipated_j"] + contact["dissipated_j"]
-    row["stable"] = bool(contact["stable"] and row["demo_peak_force_n"] < limit)
     row.update(_learn_and_imitate(out, name, dataset, infos, LearnConfig(seed=cfg.seed), scfg, cfg))
     return row, run
 
