@@ -302,35 +302,47 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def run_assist(args: argparse.Namespace) -> int:
-    """Run the seed 002 assist experiment; print the figures and where the results are."""
+    """Run the seed 002 assist experiment; print the ablation and where the results are."""
     from telerehab.config.slave import SlaveConfig, load_slave_config
-    from telerehab.experiments.assist import AssistConfig, run_assist_experiment
+    from telerehab.experiments.assist import POPULATIONS, AssistConfig, run_assist_experiment
 
     scfg = load_slave_config(args.slave_config) if args.slave_config else SlaveConfig()
+    populations = POPULATIONS if args.therapist == "both" else (args.therapist,)
     cfg = AssistConfig(
-        assisted=args.assisted, unassisted=args.unassisted, runs=args.runs, seed=args.seed
+        assisted=args.assisted,
+        unassisted=args.unassisted,
+        runs=args.runs,
+        seed=args.seed,
+        populations=populations,
     )
     out = Path(args.out)
     rrd = out / "recording.rrd"
     spec = args.rerun if args.rerun != "save" else f"save={rrd}"
-    steps = cfg.assisted + cfg.unassisted + 2 * cfg.runs
+    steps = len(populations) * (cfg.assisted + cfg.unassisted + 6 * cfg.runs)
     with (
         _sink(spec, f"assist-{args.seed}") as sink,
         _progress_bar(steps, "assist", not args.quiet) as bar,
     ):
         report = run_assist_experiment(out, cfg, scfg, sink=sink, progress=_stepper(bar))
-    for name in ("plain", "improved"):
-        r = report[name]
-        print(
-            f"{name}: MAE {r['mae_n']:.3f} N, AE_max {r['ae_max_n']:.3f} N, rho {r['rho']:.3f}; "
-            f"goal reached in {sum(x['reached'] for x in r['runs'])}/{len(r['runs'])} runs; "
-            f"max assistive force {r['max_assist_force_n']:.1f} N"
-        )
+    for pop, rows in report["ablation"].items():
+        print(f"{pop}: net MAE / AE_max / rho | f_T vs therapist MAE / AE_max / rho | shortfall")
+        for r in rows:
+            v = r["vs_therapist"]
+            print(
+                f"  {r['method']:<12} {_fmt(r['mae_n'])} / {_fmt(r['ae_max_n'])} / "
+                f"{_fmt(r['rho'])} | {_fmt(v['mae_n'])} / {_fmt(v['ae_max_n'])} / "
+                f"{_fmt(v['rho'])} | {_fmt(r['goal_shortfall_mm'], 1)} mm, reached "
+                f"{r['reached_runs']}/{len(r['runs'])}"
+            )
     print("seed 002: MAE 1.8763 N, AE_max 8.012 N, rho 0.4034")
     print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
     if spec.startswith("save="):
         print(f"recording: {rrd}")
-    return 0 if report["improved"]["all_reached"] else 3
+    return 0
+
+
+def _fmt(value: float | None, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -441,7 +453,15 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     assist.add_argument("--out", required=True, help="run folder")
     assist.add_argument("--assisted", type=int, default=3, help="assisted demonstrations")
     assist.add_argument("--unassisted", type=int, default=3, help="unassisted demonstrations")
-    assist.add_argument("--runs", type=int, default=3, help="robot-assisted reproductions")
+    assist.add_argument(
+        "--runs", type=int, default=3, help="robot-assisted reproductions per method"
+    )
+    assist.add_argument(
+        "--therapist",
+        choices=("affine_spring", "velocity_reaction", "both"),
+        default="both",
+        help="which simulated therapist population demonstrates (default: both)",
+    )
     assist.add_argument("--rerun", default="save", help="as for `telerehab demo`")
     _add_common(assist)
     assist.set_defaults(func=_cmd_experiment)

@@ -192,16 +192,23 @@ def assist_force_figure(path: Path, panels: Sequence[tuple[str, F64, F64, F64]])
     return path
 
 
-def net_force_figure(path: Path, grid_m: F64, curves: Sequence[tuple[str, F64, str]]) -> Path:
-    """Net force against position: unassisted, therapist- and robot-assisted (seed 002 Fig. 8)."""
+def net_force_figure(
+    path: Path,
+    grid_m: F64,
+    curves: Sequence[tuple[str, F64, str]],
+    *,
+    ylabel: str = "net force [N]",
+    title: str = "Net force profiles",
+) -> Path:
+    """Force against position: unassisted, therapist- and robot-assisted (seed 002 Fig. 8)."""
     fig, ax = plt.subplots(figsize=(7.0, 4.0))
     for label, force, style in curves:
         ax.plot(1e3 * grid_m, force, style, label=label, lw=1.2)
     ax.set_xlabel("grip position along the drawer [mm]")
-    ax.set_ylabel("net force [N]")
+    ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title("Net force profiles")
+    ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

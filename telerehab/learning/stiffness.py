@@ -8,12 +8,15 @@ measured at the wrist, the stiffness of component i along one axis is the WLS es
 
 done per axis (no cross-axis coupling, as in the paper), once on the assisted demonstrations
 (K_A) and once on the unassisted ones (K_NA); the therapist's stiffness is K_T = K_A − K_NA
-(eq. 5) and the robot reproduces f_T(x) = Σ_i w_i(x) K_Ti (x_f − x) (eq. 6). That is the
-``plain`` method.
+(eq. 5) and the robot reproduces f_T(x) = Σ_i w_i(x) K_Ti (x_f − x) (eq. 6), bounded by the
+slave's force limit. That is the ``plain`` method.
 
-The ``affine`` method fits each component a local spring with its own offset,
-F ≈ K_i (x_f − x) + c_i, clips K_T to >= 0 and bounds the reproduced force by the slave's
-force limit; why: ``docs/learning.md``.
+The other methods add, one at a time (:data:`METHOD_SPECS`), the three changes of ``affine``:
+an offset per component (F ≈ K_i (x_f − x) + c_i, so f_T gains Σ_i w_i c_Ti), a ridge on
+Σ w X², and a one-sided bound of the reproduced force to [0, force limit]. Nothing clips K_T
+or c_T themselves: with an offset, K_T may be ≤ 0 and the force may sit in the offsets, so
+``offset``/``offset_ridge``/``affine`` are local affine force models, not stiffness models.
+Why they exist: ``docs/learning.md``.
 """
 
 from __future__ import annotations
@@ -38,8 +41,39 @@ from telerehab.learning.model_io import load_gmm, save_gmm
 from telerehab.validation import bounded, check_fields
 
 F64 = NDArray[np.float64]
-StiffnessMethod = Literal["plain", "affine"]
-METHODS: Final[tuple[StiffnessMethod, ...]] = ("plain", "affine")
+StiffnessMethod = Literal["plain", "plain_clip", "offset", "offset_ridge", "affine"]
+METHODS: Final[tuple[StiffnessMethod, ...]] = (
+    "plain",
+    "plain_clip",
+    "offset",
+    "offset_ridge",
+    "affine",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class MethodSpec:
+    """Which of the three changes to eq. 4–6 a method makes.
+
+    Attributes:
+        offset: fit F ≈ K (x_f − x) + c per component instead of F ≈ K (x_f − x).
+        ridge: add ``ridge_rel`` × the largest Σ w X² to every Σ w X².
+        assist_only: bound the reproduced force to [0, limit] instead of [−limit, limit].
+    """
+
+    offset: bool
+    ridge: bool
+    assist_only: bool
+
+
+METHOD_SPECS: Final[Mapping[StiffnessMethod, MethodSpec]] = {
+    "plain": MethodSpec(offset=False, ridge=False, assist_only=False),
+    "plain_clip": MethodSpec(offset=False, ridge=False, assist_only=True),
+    "offset": MethodSpec(offset=True, ridge=False, assist_only=False),
+    "offset_ridge": MethodSpec(offset=True, ridge=True, assist_only=False),
+    "affine": MethodSpec(offset=True, ridge=True, assist_only=True),
+}
+"""The ablation: ``plain`` is the paper's eq. 4–6, ``affine`` all three changes."""
 STIFFNESS_KIND: Final = "telerehab.stiffness"
 STIFFNESS_VERSION: Final = 1
 
@@ -50,9 +84,10 @@ class StiffnessConfig:
 
     Attributes:
         n_components: N_k of the position GMM (seed 002: 12).
-        method: ``plain`` (the paper's eq. 4–6) or ``affine`` (local springs with an offset,
-            K_T >= 0; see docs/learning.md).
-        ridge_rel: ridge on Xᵀ W X relative to its largest value over components (affine).
+        method: one of :data:`METHODS` (``plain``: the paper's eq. 4–6; the others: see
+            :data:`METHOD_SPECS`).
+        ridge_rel: ridge on Xᵀ W X relative to its largest value over components (used by
+            the methods with ``ridge``).
         max_force_n: bound of the reproduced force [N] (the slave's force limit).
         restarts: EM restarts of the GMM fit.
         seed: seed of the GMM fit.
@@ -136,7 +171,8 @@ class StiffnessModel:
         gmm: the GMM over position, dimensions ``position_0 … position_{P−1}`` [m].
         goal_m: x_f, shape (P,) [m].
         k_assisted, k_unassisted, k_therapist: K_A, K_NA, K_T, shape (K, P) [N/m].
-        c_assisted, c_unassisted, c_therapist: offsets, shape (K, P) [N] (0 for ``plain``).
+        c_assisted, c_unassisted, c_therapist: offsets, shape (K, P) [N] (0 without
+            ``offset``).
         method: how they were estimated.
         max_force_n: bound of the reproduced force [N].
         metadata: provenance.
@@ -170,8 +206,12 @@ class StiffnessModel:
         w = np.exp(log_w - log_w.max())
         w /= w.sum()
         f = float((self.goal_m[0] - x_m) * (w @ c[3]) + w @ c[4])
-        lo = 0.0 if self.method == "affine" else -self.max_force_n
-        return min(max(f, lo), self.max_force_n)
+        return min(max(f, self.lower_bound_n), self.max_force_n)
+
+    @property
+    def lower_bound_n(self) -> float:
+        """The smallest force reproduced [N]: 0 for ``assist_only`` methods, else −limit."""
+        return 0.0 if METHOD_SPECS[self.method].assist_only else -self.max_force_n
 
     def _scalar_constants(self) -> tuple[F64, F64, F64, F64, F64]:
         cached = self.__dict__.get("_scalar")
@@ -192,15 +232,21 @@ class StiffnessModel:
         return cached
 
     def force_n(self, x_m: F64) -> F64:
-        """Eq. (6) (plus the offsets for ``affine``), bounded: f_T for positions (M, P) → (M, P)."""
+        """Eq. (6) plus the offsets, bounded to [:attr:`lower_bound_n`, limit]: (M, P) → (M, P).
+
+        Only the total force is bounded; K_T and c_T are used as fitted.
+        """
+        spring, offset = self.force_parts_n(x_m)
+        out: F64 = np.clip(spring + offset, self.lower_bound_n, self.max_force_n)
+        return out
+
+    def force_parts_n(self, x_m: F64) -> tuple[F64, F64]:
+        """The unbounded f_T split into Σ w K_T (x_f − x) and Σ w c_T, each (M, P) [N]."""
         x = np.atleast_2d(np.asarray(x_m, dtype=np.float64))
         w = self.weights(x)
-        lever = self.goal_m[None, :] - x
-        f = lever * (w @ self.k_therapist) + w @ self.c_therapist
-        if self.method == "affine":
-            # The therapist assists: the robot never pushes against the patient's opening.
-            return np.clip(f, 0.0, self.max_force_n)
-        return np.clip(f, -self.max_force_n, self.max_force_n)
+        spring: F64 = (self.goal_m[None, :] - x) * (w @ self.k_therapist)
+        offset: F64 = w @ self.c_therapist
+        return spring, offset
 
 
 def responsibilities(gmm: GaussianMixtureModel, x: F64) -> F64:
@@ -254,12 +300,13 @@ def fit_stiffness(
         dim_names=names,
         units=("m",) * p,
     )
-    affine = cfg.method == "affine"
+    spec = METHOD_SPECS[cfg.method]
+    affine = spec.offset
     wa = responsibilities(gmm, xa)
     wn = responsibilities(gmm, xn)
     la, ln = goal - xa, goal - xn
     ridge = 0.0
-    if affine and cfg.ridge_rel > 0.0:
+    if spec.ridge and cfg.ridge_rel > 0.0:
         ridge = cfg.ridge_rel * float(max((wa.T @ (la * la)).max(), (wn.T @ (ln * ln)).max()))
     ka, ca = wls_stiffness(la, fa, wa, affine=affine, ridge=ridge)
     kn, cn = wls_stiffness(ln, fn, wn, affine=affine, ridge=ridge)

@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from telerehab.errors import ModelFileError
+from telerehab.learning.force_gmr import fit_force_gmr, load_force_gmr, save_force_gmr
 from telerehab.learning.gaussian_mixture import GaussianMixtureModel
 from telerehab.learning.stiffness import (
+    METHOD_SPECS,
+    METHODS,
     ForceDemo,
     StiffnessConfig,
     StiffnessModel,
@@ -92,9 +95,12 @@ def test_reproduced_force_is_equation_6() -> None:
     for xi in x[:, 0]:
         assert model.force_one(float(xi)) == pytest.approx(model.force_n(np.array([[xi]]))[0, 0],
                                                            rel=1e-12)
-    strong = StiffnessModel(gmm, np.array([0.25]), z, z, np.array([[1e4], [1e4]]), z, z, z,
+    # The per-tick fast path and the batch agree where the bound is active too, both signs.
+    strong = StiffnessModel(gmm, np.array([0.25]), z, z, np.array([[1e4], [-1e4]]), z, z, z,
                             "plain", 60.0)
-    assert strong.force_n(np.array([[0.0]]))[0, 0] == 60.0  # bounded by the force limit
+    for xi in (0.0, 0.05, 0.2, 0.24):
+        assert strong.force_one(xi) == pytest.approx(strong.force_n(np.array([[xi]]))[0, 0],
+                                                     abs=1e-9)
 
 
 def test_a_stiffness_model_round_trips_and_bad_files_are_refused(
@@ -110,3 +116,88 @@ def test_a_stiffness_model_round_trips_and_bad_files_are_refused(
     path.write_bytes(path.read_bytes()[:300])
     with pytest.raises(ModelFileError, match="k.npz"):
         load_stiffness(path)
+
+
+GOAL = 0.25
+
+
+def _demos(rng: np.random.Generator, assisted_force, unassisted_force) -> tuple[list[ForceDemo],
+                                                                               list[ForceDemo]]:
+    """Three assisted and three unassisted demonstrations over the travel, forces from x."""
+    a, n = [], []
+    for _ in range(3):
+        x = np.sort(rng.uniform(0.0, GOAL, 800))[:, None]
+        a.append(ForceDemo(x, assisted_force(x) + rng.normal(0, 0.05, x.shape),
+                           np.array([GOAL])))
+        xn = np.sort(rng.uniform(0.0, GOAL, 800))[:, None]
+        n.append(ForceDemo(xn, unassisted_force(xn) + rng.normal(0, 0.05, xn.shape),
+                           np.array([0.2])))
+    return a, n
+
+
+def test_an_offset_fit_recovers_an_affine_therapist_the_plain_fit_cannot(
+    rng: np.random.Generator,
+) -> None:
+    """f_T = 60 (x_f − x) + 6 N: it holds 6 N at the goal, which K (x_f − x) cannot."""
+    def f_na(x):
+        return 40.0 * (GOAL - x) - 5.0
+
+    def f_t(x):
+        return 60.0 * (GOAL - x) + 6.0
+
+    demos = _demos(rng, lambda x: f_na(x) + f_t(x), f_na)
+    probe = np.array([[0.05], [0.15], [0.245]])
+    errors = {}
+    for method in ("plain", "offset"):
+        model = fit_stiffness(*demos, StiffnessConfig(n_components=6, method=method))
+        errors[method] = np.abs(model.force_n(probe) - f_t(probe))[:, 0]
+    assert errors["offset"].max() < 0.3
+    assert errors["plain"][-1] > 3.0  # near the goal the lever arm is too short
+
+
+def test_only_the_total_force_is_bounded_never_k_t(rng: np.random.Generator) -> None:
+    """A therapist who resists (assisted stiffer the wrong way): K_T < 0 is kept as fitted."""
+    def f_na(x):
+        return 40.0 * (GOAL - x)
+
+    demos = _demos(rng, lambda x: 25.0 * (GOAL - x), f_na)
+    x = np.array([[0.05], [0.15]])
+    forces = {}
+    for method in METHODS:
+        model = fit_stiffness(*demos, StiffnessConfig(n_components=4, method=method))
+        np.testing.assert_allclose(model.k_therapist, model.k_assisted - model.k_unassisted)
+        assert np.median(model.k_therapist) < -10.0, method  # not clipped to >= 0
+        if method == "plain":
+            np.testing.assert_allclose(model.k_therapist, -15.0, rtol=0.05)
+        forces[method] = model.force_n(x)[:, 0]
+    for method, spec in METHOD_SPECS.items():
+        if spec.assist_only:
+            assert np.all(forces[method] == 0.0), method
+        else:  # it resists, about −15 N/m × the lever arm
+            np.testing.assert_allclose(forces[method], -15.0 * (GOAL - x[:, 0]), rtol=0.1)
+
+
+def test_the_force_gmr_baseline_recovers_a_force_no_spring_gives(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    """f_T a bump over the travel, zero at both ends: GMR(F|x) difference recovers it."""
+    def f_na(x):
+        return 40.0 * (GOAL - x) - 40.0 * x
+
+    def f_t(x):
+        return 12.0 * np.sin(np.pi * x / GOAL) ** 2
+
+    demos = _demos(rng, lambda x: f_na(x) + f_t(x), f_na)
+    model = fit_force_gmr(*demos, n_components=8, max_force_n=60.0, seed=0)
+    x = np.linspace(0.02, 0.23, 30)[:, None]
+    np.testing.assert_allclose(model.force_n(x), f_t(x), atol=1.0)
+    for xi in x[::7, 0]:
+        assert model.force_one(float(xi)) == pytest.approx(
+            model.force_n(np.array([[xi]]))[0, 0], abs=1e-9)
+    save_force_gmr(tmp_path, model)
+    loaded = load_force_gmr(tmp_path)
+    np.testing.assert_array_equal(loaded.force_n(x), model.force_n(x))
+    (tmp_path / "force_gmr_unassisted.npz").write_bytes(
+        (tmp_path / "force_gmr_assisted.npz").read_bytes())
+    with pytest.raises(ModelFileError, match="unassisted"):
+        load_force_gmr(tmp_path)
