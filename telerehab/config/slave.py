@@ -21,6 +21,7 @@ from telerehab.link.receiver import PEER_SILENCE_MAX_S, PEER_SILENCE_MIN_S
 from telerehab.validation import bounded, check_fields
 
 ControlMode = Literal["rmkt_impedance", "rmkt_admittance", "tmkt"]
+TmktForceInput = Literal["full", "none"]
 SceneName = Literal["rehab_drawer", "sia5f"]
 
 
@@ -193,6 +194,14 @@ class ControllerConfig:
         tmkt_command_filter_hz: cut-off of the first-order low-pass on the master's velocity
             command in TMKT [Hz], in (0, 500]; the reference acceleration is the derivative of
             the filtered command. See docs/config.md.
+        tmkt_master_filter_hz: cut-off of the first-order low-pass on the master's velocity as
+            it arrives over the link, before the drift term [Hz], in [0, 500]; 0 = off. The
+            light master handle carries the therapist's motor noise and the force-reflection
+            loop's ~55 Hz mode, which the slave reproduced as ripple (docs/tmkt_ripple.md).
+        tmkt_force_input: whether the TMKT impedance is fed the measured F_e besides ẋ_d:
+            ``full`` (default: the slave yields to the drawer, the patient and a contact with
+            K_d) or ``none`` (seed 003: ẋ_d instead of F_e; stiff tracking, measured to ripple
+            more and to push harder on a contact). See docs/tmkt_ripple.md.
     """
 
     mode: ControlMode = "tmkt"
@@ -208,6 +217,10 @@ class ControllerConfig:
     tmkt_drift_gain_1_s: float = bounded(2.0, ge=0.0, le=50.0)
     tmkt_command_filter_hz: float = bounded(50.0, gt=0.0, le=500.0)
     tmkt_resume_speed_m_s: float = bounded(0.03, ge=0.0, le=0.3)
+    tmkt_master_filter_hz: float = bounded(
+        3.0, ge=0.0, le=500.0, doc="TMKT: low-pass on the master's velocity, 0 = off [Hz]"
+    )
+    tmkt_force_input: TmktForceInput = "full"
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -77,6 +77,13 @@ class SlaveSide:
         self.table = SignalTable(SLAVE_COLUMNS, capacity_ticks)
         self.watchdog_timeout_s = cfg.safety.watchdog_timeout_s
         self.drift_gain_1_s = cfg.controller.tmkt_drift_gain_1_s
+        # The master's velocity low-passed as it arrives (0 Hz: not filtered); see
+        # controller.tmkt_master_filter_hz. Its state starts at the master's velocity at every
+        # engagement.
+        cut_hz = cfg.controller.tmkt_master_filter_hz
+        self._master_filtered = cut_hz > 0.0
+        self._master_alpha = 1.0 - math.exp(-2.0 * math.pi * cut_hz * self.dt_s)
+        self._master_v_m_s = 0.0
         self._engaged = False
         self._offset_m = 0.0
         self._anchor_epoch: int | None = None
@@ -153,6 +160,7 @@ class SlaveSide:
                     self._offset_m = station.s_ref_m - cmd.position_m
                     self._anchor_epoch = cmd.epoch
                 self._engaged = True
+                self._master_v_m_s = cmd.velocity_m_s  # the filter starts where the master is
                 station.hold(False)
                 self.hold_events.append((station.sim.time_s, "engaged"))
                 if wall is not None:
@@ -170,7 +178,16 @@ class SlaveSide:
                     cap = math.inf
             if self._pc_on:
                 cap = self._max_drift_m_s
-            velocity_cmd = cmd.velocity_m_s + min(max(correction, -cap), cap)
+            # The filter's lag counts against the cap as the drift term does: the slave moves
+            # at most ``cap`` faster (or slower) than the master's raw velocity.
+            v_master = cmd.velocity_m_s
+            if self._master_filtered:
+                v_filtered = self._master_v_m_s + self._master_alpha * (
+                    v_master - self._master_v_m_s
+                )
+                self._master_v_m_s = v_filtered
+                correction += v_filtered - v_master
+            velocity_cmd = v_master + min(max(correction, -cap), cap)
             # The port is observed in both modes (the energies are in the report, and the sweep's
             # stability rule uses them); the PC acts only with TDPA on. F_s opposes positive
             # motion: minus the last measured force on the grip.

@@ -154,10 +154,14 @@ class SlaveStation:
             cfg.controller, self.dynamics, self.task, self.q_home, self.mbar_kg_m2, self.dt_s
         )
         self.mode = cfg.controller.mode
-        # F_e is fed to the impedance in RMKT (it is the input) and in TMKT (so that the slave
-        # yields to the patient and to the drawer's end stops with the target stiffness, and the
-        # force limit can bound what it pushes with); the admittance law uses it upstream instead.
-        self._feed_force = self.mode in ("rmkt_impedance", "tmkt")
+        # F_e is the input of the impedance in RMKT; the admittance law uses it upstream
+        # instead. In TMKT ẋ_d is the input and F_e is fed too unless
+        # controller.tmkt_force_input = "none" (seed 003's ẋ_d instead of F_e): the slave then
+        # yields to the drawer's inertia, the patient and the end stops with K_d, which damps
+        # the master–slave loop and bounds the push on a contact (docs/tmkt_ripple.md).
+        self._feed_force = self.mode == "rmkt_impedance" or (
+            self.mode == "tmkt" and cfg.controller.tmkt_force_input == "full"
+        )
         self._tau = np.zeros(7)
         self._guard = np.zeros(7)
         self._guard_dirty = False  # whether _guard holds something from the last tick
