@@ -1,7 +1,7 @@
 """The TMKT velocity ripple (issue 17), one change at a time: what causes it, what removes it.
 
     .venv/bin/python tools/ripple_ablation.py [--seeds 0-4] [--variants a,b] [--participant 1]
-                                              [--json OUT.json]
+                                              [--json OUT.json] [--contact-delays-ms 0,50]
 
 For every variant and seed it runs one TMKT demonstration (master and slave in lockstep in one
 process, 0 ms delay, :func:`telerehab.experiments.demonstrations.run_tmkt_trial`) and one RMKT
@@ -12,6 +12,10 @@ RMS about its centred 50 ms moving average, over the moving part), mean ± std o
 with the range, the ripple of the velocity command the slave received, the drawer's largest
 opening (smallest over the seeds) and the largest |F| at the wrist. Deterministic: the same
 seeds give the same table.
+
+With ``--contact-delays-ms`` it runs, per variant, the delay sweep's stiff-contact trial instead
+(the drawer blocked at 200 mm, the therapist pushing on; passivity off; the sweep's seed 0 and
+participant) at each delay, and prints its peak wrist force and the sweep's verdict.
 
 Each variant changes one thing of ``old`` (main before issue 17: the master's velocity as it
 arrived, F_e fed to the TMKT impedance) or of ``new`` (the default now: the master's velocity
@@ -125,6 +129,22 @@ def _trial(variant: Variant, seed: int, participant: int, duration_s: float) -> 
     }
 
 
+def _contact(variant: Variant, delays_ms: list[float]) -> None:
+    """The stiff-contact trial of the delay sweep per delay: peak force, the sweep's verdict."""
+    from telerehab.experiments.sweep_config import SweepConfig, link_configs
+    from telerehab.experiments.sweep_metrics import contact_metrics
+    from telerehab.experiments.sweep_point import _contact_trial
+
+    for delay in delays_ms:
+        cfg = SweepConfig(delays_ms=(delay,), trials=1, seed=0)
+        master, slave = variant(MasterConfig(seed=0), SlaveConfig(seed=0))
+        master, slave = link_configs(master, slave, delay, cfg, "off")
+        run = _contact_trial(master, slave, cfg)
+        got = contact_metrics(run, slave.sim.timestep_s, slave.safety.max_force_n)
+        print(f"    {delay:5.0f} ms: peak |F| {got['peak_force_n']:6.1f} N "
+              f"(limit {slave.safety.max_force_n:.0f} N), stable {got['stable']}", flush=True)
+
+
 def _spread(values: list[float]) -> str:
     a = np.array(values)
     return f"{a.mean():5.2f} ± {a.std():4.2f} ({a.min():.2f}–{a.max():.2f})"
@@ -137,12 +157,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--participant", type=int, default=1)
     parser.add_argument("--duration-s", type=float, default=10.0)
     parser.add_argument("--json", help="also write every figure here")
+    parser.add_argument("--contact-delays-ms", help="run the stiff contact at these delays instead")
     args = parser.parse_args(argv)
     seeds = _seeds(args.seeds)
     names = [v.strip() for v in args.variants.split(",")]
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         parser.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+    if args.contact_delays_ms:
+        delays = [float(d) for d in args.contact_delays_ms.split(",")]
+        for name in names:
+            print(name)
+            _contact(VARIANTS[name][1], delays)
+        return 0
     print(f"seeds {args.seeds}, participant {args.participant}, trial 0, 0 ms delay; "
           "ripple = RMS about the 50 ms centred moving average over the moving part [mm/s], "
           "mean ± std (min–max) over the seeds")
