@@ -61,7 +61,9 @@ def test_at_50_ms_the_raw_audit_finds_energy_created_without_tdpa_and_none_with_
     for mode in ("off", "off_damped"):  # the damper alone does not make the channel passive
         row = _row(report, 50.0, mode)
         assert not row["stable"] and "energy" in row["unstable_reasons"], mode
-        assert row["channel_energy_generated_j"] > 10 * ENERGY_GENERATED_J, mode
+        assert row["channel_energy_generated_j"] > ENERGY_GENERATED_J, mode
+    # Undamped, the channel creates far more (the 3 Hz command filter shrinks the damped case).
+    assert _row(report, 50.0, "off")["channel_energy_generated_j"] > 10 * ENERGY_GENERATED_J
     tdpa = _row(report, 50.0, "tdpa")
     assert "energy" not in tdpa["unstable_reasons"]
     assert tdpa["channel_energy_generated_j"] < ENERGY_GENERATED_J
