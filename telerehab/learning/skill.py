@@ -63,6 +63,11 @@ class LearnConfig:
         motion_threshold_m_s: rest before the motion starts and after it ends (speed below this)
             is cut from the training data [m/s]; the goal is still the demonstration's last
             position.
+        goal_band_m: the motion ends at its arrival: the first sample after the speed peak that
+            is slower than ``motion_threshold_m_s`` within this distance of the last position
+            [m]. What follows (the rest at the goal, jitter included) is cut like the rest
+            before the start; a demonstration that never arrives keeps everything up to its
+            last sample faster than the threshold.
         blend: the stable policy's blend parameters.
         seed: seed of the fits' random initialisation.
     """
@@ -76,6 +81,7 @@ class LearnConfig:
     tol_rel: float = bounded(1e-6, gt=0.0, lt=1.0)
     sample_rate_hz: float = bounded(100.0, ge=1.0, le=10000.0)
     motion_threshold_m_s: float = bounded(0.002, ge=0.0)
+    goal_band_m: float = bounded(0.001, ge=0.0, le=1.0)
     blend: StableBlendConfig = field(default_factory=StableBlendConfig)
     seed: int = bounded(0, ge=0)
 
@@ -116,7 +122,7 @@ def demonstration_from_arrays(
     cfg: LearnConfig,
     source: str = "",
 ) -> Demonstration:
-    """Cut the rest before and after the motion and decimate to ``cfg.sample_rate_hz``.
+    """Cut the rest before and after the motion (:func:`motion_span`), decimate to the rate.
 
     Args:
         time_s: sample times, shape (N,), increasing [s].
@@ -147,8 +153,7 @@ def demonstration_from_arrays(
         raise TrainingDataError(
             f"{source}: never moves faster than {cfg.motion_threshold_m_s * 1e3:.1f} mm/s"
         )
-    i0 = int(np.argmax(moving))
-    i1 = int(moving.size - np.argmax(moving[::-1]))
+    i0, i1 = motion_span(x, v, cfg)
     period = float(np.median(np.diff(t)))
     step = max(1, round(1.0 / (cfg.sample_rate_hz * period)))
     sel = slice(i0, i1, step)
@@ -160,6 +165,33 @@ def demonstration_from_arrays(
         final_m=float(x[-1]),
         source=source,
     )
+
+
+def motion_span(position_m: F64, velocity_m_s: F64, cfg: LearnConfig) -> tuple[int, int]:
+    """The motion's samples ``[i0, i1)``: from the start's rest to the arrival at the goal.
+
+    i0 is the first sample faster than ``cfg.motion_threshold_m_s``. i1 - 1 is the arrival:
+    the first sample after the speed peak that is slower than the threshold and within
+    ``cfg.goal_band_m`` of the last position. A jittery rest at the goal crosses the speed
+    threshold again and again, so "the last sample faster than it" (the fallback, when there
+    is no arrival) would keep all of it.
+
+    Args:
+        position_m: positions, shape (N,) [m].
+        velocity_m_s: velocities, shape (N,) [m/s], faster than the threshold somewhere.
+        cfg: the learning settings.
+
+    Returns:
+        (i0, i1) with i0 < i1.
+    """
+    speed = np.abs(velocity_m_s)
+    moving = speed > cfg.motion_threshold_m_s
+    i0 = int(np.argmax(moving))
+    peak = i0 + int(np.argmax(speed[i0:]))
+    arrived = ~moving[peak:] & (np.abs(position_m[peak:] - position_m[-1]) <= cfg.goal_band_m)
+    if arrived.any():
+        return i0, peak + int(np.argmax(arrived)) + 1
+    return i0, int(moving.size - np.argmax(moving[::-1]))
 
 
 @dataclass(frozen=True, eq=False)
