@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from telerehab.config.master import MasterConfig
     from telerehab.config.slave import SlaveConfig
+    from telerehab.experiments.modality import ModalityConfig
     from telerehab.viz import Sink
 
 
@@ -183,9 +184,12 @@ def run_modality(args: argparse.Namespace, participants: int, trials: int, out: 
     cfg = ModalityConfig(
         participants=participants, trials=trials, seed=args.seed, learn=LearnConfig(seed=args.seed)
     )
+    if getattr(args, "seeds", None) is not None:
+        return run_modality_seeds_cli(args, cfg, out)
     steps = participants * 2 * (trials + 2)
     rrd = out / "recording.rrd"
-    spec = args.rerun if args.rerun != "save" else f"save={rrd}"
+    rerun = args.rerun or "save"
+    spec = rerun if rerun != "save" else f"save={rrd}"
     t0 = time.perf_counter()
     with (
         _sink(spec, f"modality-{args.seed}") as sink,
@@ -209,9 +213,49 @@ def run_modality(args: argparse.Namespace, participants: int, trials: int, out: 
     )
     if tt["p_value"] is not None:
         print(f"t-test on the mean GMR variance, RMKT vs TMKT: p = {tt['p_value']:.4f}")
+    print(
+        f"TMKT/RMKT ratio of the mean variances: {report['effect']['ratio']:.2f} "
+        f"(paper {report['effect']['paper_ratio']:.2f}; one seed: --seeds 0-9 for the spread)"
+    )
     print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
     if spec.startswith("save="):
         print(f"recording: {rrd}  (open with: telerehab view {rrd})")
+    return 0 if report["all_reached"] else 3
+
+
+def run_modality_seeds_cli(args: argparse.Namespace, cfg: ModalityConfig, out: Path) -> int:
+    """``experiment modality --seeds``: one run per seed, then the statistics over seeds."""
+    from telerehab.experiments.modality import parse_seeds, run_modality_seeds, seed_folder
+
+    mcfg, scfg = _configs(args)
+    seeds = parse_seeds(args.seeds)
+    rerun = args.rerun or "off"
+
+    @contextmanager
+    def sink_for(seed: int) -> Iterator[Sink | None]:
+        rrd = out / seed_folder(seed) / "recording.rrd"
+        with _sink(rerun if rerun != "save" else f"save={rrd}", f"modality-{seed}") as sink:
+            yield sink
+
+    steps = len(seeds) * cfg.participants * 2 * (cfg.trials + 2)
+    t0 = time.perf_counter()
+    with _progress_bar(steps, "modality", not args.quiet) as bar:
+        report = run_modality_seeds(
+            out, cfg, seeds, mcfg, scfg,
+            progress=_stepper(bar), sink_for=sink_for, jobs=_jobs(args, False),
+        )
+    eff = report["effect"]
+    ci = eff["ratio_ci95"]
+    share = eff["share_p_below_0_05"]
+    print(f"{len(seeds)} seeds in {time.perf_counter() - t0:.0f} s")
+    print(
+        f"TMKT/RMKT ratio of the mean variances: {eff['ratio_mean']:.2f} over seeds"
+        + (f", 95 % interval [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else "")
+        + f" (paper {eff['paper_ratio']:.2f})"
+    )
+    if share is not None:
+        print(f"p < 0.05 in {100 * share:.0f} % of the seeds")
+    print(f"report: {out / 'report.md'}  ({out / 'report.json'})")
     return 0 if report["all_reached"] else 3
 
 
@@ -440,9 +484,22 @@ def add_learning_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser
     mod = exp_sub.add_parser("modality", help="RMKT vs TMKT (seed 003 Fig. 7c, t-test, Fig. 8)")
     mod.add_argument("--participants", type=int, default=4)
     mod.add_argument("--trials", type=int, default=5)
-    mod.add_argument("--seed", type=int, default=0)
+    which = mod.add_mutually_exclusive_group()
+    which.add_argument("--seed", type=int, default=0, help="one seed (default 0)")
+    which.add_argument(
+        "--seeds",
+        default=None,
+        metavar="0-9|0,3,7",
+        help="several seeds: one run folder each (seedSSS/), and the statistics over seeds "
+        "(ratio with its 95 %% interval, Hedges' g and p per seed) in the run folder",
+    )
     mod.add_argument("--out", required=True, help="run folder")
-    mod.add_argument("--rerun", default="save", help="as for `telerehab demo`")
+    mod.add_argument(
+        "--rerun",
+        default=None,
+        help="as for `telerehab demo` (default save with one seed, off with --seeds; save "
+        "with --seeds writes seedSSS/recording.rrd)",
+    )
     _add_jobs(mod, "trials, then learning and imitation per participant and modality,")
     _add_common(mod)
     mod.set_defaults(func=_cmd_experiment)

@@ -105,6 +105,40 @@ def box_figure(path: Path, groups: Mapping[str, Sequence[float]], ylabel: str, t
     return path
 
 
+def seed_effect_figure(
+    path: Path,
+    seeds: Sequence[int],
+    ratios: Sequence[float],
+    ratio_ci95: tuple[float, float] | None,
+    paper_ratio: float,
+    p_values: Sequence[float | None],
+) -> Path:
+    """Per seed: the TMKT/RMKT variance ratio (mean and 95 % interval, paper) and the p-value."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.0, 3.6))
+    xs = np.arange(len(seeds), dtype=float)
+    ax.plot(xs, ratios, "o", color="tab:blue", label="per seed")
+    mean = float(np.mean(ratios))
+    ax.axhline(mean, color="tab:blue", lw=1.0, label=f"mean {mean:.2f}")
+    if ratio_ci95 is not None:
+        ax.axhspan(*ratio_ci95, color="tab:blue", alpha=0.15, lw=0, label="95 % interval")
+    ax.axhline(paper_ratio, color="black", ls="--", lw=1.0, label=f"paper {paper_ratio:.2f}")
+    ax.axhline(1.0, color="0.5", lw=0.8)
+    ax.set_ylabel("TMKT / RMKT mean variance")
+    ps = [np.nan if p is None else p for p in p_values]
+    bx.semilogy(xs, ps, "o", color="tab:red")
+    bx.axhline(0.05, color="black", ls="--", lw=1.0, label="p = 0.05")
+    bx.set_ylabel("t-test p")
+    for a in (ax, bx):
+        a.set_xticks(xs, [str(s) for s in seeds])
+        a.set_xlabel("seed")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def time_figure(
     path: Path,
     panels: Sequence[tuple[str, Sequence[tuple[F64, F64]], tuple[F64, F64, F64]]],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -15,7 +16,8 @@ from scipy import stats
 from telerehab.config.master import MasterConfig
 from telerehab.config.slave import SlaveConfig
 from telerehab.data import Dataset, EpisodeInfo
-from telerehab.experiments import figures
+from telerehab.errors import ConfigError
+from telerehab.experiments import figures, modality_stats
 from telerehab.experiments.demonstrations import (
     MODALITIES,
     Modality,
@@ -25,6 +27,7 @@ from telerehab.experiments.demonstrations import (
 from telerehab.experiments.imitation import ImitationResult, run_imitation
 from telerehab.experiments.parallel import run_units
 from telerehab.experiments.report_json import write_report
+from telerehab.experiments.ripple import velocity_ripple_m_s
 from telerehab.learning.skill import (
     Demonstration,
     LearnConfig,
@@ -54,6 +57,12 @@ PAPER_TABLE: Final = {
     (4, "tmkt"): (489.1, 1281.6, 166.2),
 }
 PAPER_P_VALUE: Final = 0.0348
+PAPER_MEANS: Final = {"rmkt": 213.6, "tmkt": 498.9}
+"""seed 003: the mean over participants of the mean variance per modality [(mm/s)²]."""
+PAPER_RATIO: Final = PAPER_MEANS["tmkt"] / PAPER_MEANS["rmkt"]  # 498.9 / 213.6 = 2.34
+ARRIVAL_M: Final = 0.001
+"""The imitation's motion ends at its first arrival within this of the goal [m]."""
+MAX_SEEDS: Final = 1000
 _MM2: Final = 1e6  # (m/s)² → (mm/s)²
 
 
@@ -100,6 +109,8 @@ class CellResult:
     skill: Skill
     imitation: ImitationResult
     model_path: Path
+    ripple_m_s: float = math.nan
+    """The mean over the cell's demonstrations of the slave velocity's ripple (1 kHz)."""
 
 
 Progress = Callable[[str], None]
@@ -196,6 +207,99 @@ def run_modality_experiment(
     return write_report(out, report, report_markdown(report))
 
 
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """Seeds from ``0-9``, ``0,3,7`` or a mix (``0-4,8``), in the order given.
+
+    Raises:
+        ConfigError: not whole numbers ≥ 0, a range running down, a seed twice, or more than
+            :data:`MAX_SEEDS` seeds.
+    """
+    seeds: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        lo_text, dash, hi_text = part.partition("-")
+        try:
+            lo = int(lo_text)
+            hi = int(hi_text) if dash else lo
+        except ValueError:
+            raise ConfigError(
+                f"--seeds = {text!r}: expected whole numbers >= 0 as 0-9 or 0,3,7"
+            ) from None
+        if lo < 0 or hi < lo:
+            raise ConfigError(f"--seeds = {text!r}: {part!r} is not a range of seeds >= 0")
+        if hi - lo + 1 + len(seeds) > MAX_SEEDS:
+            raise ConfigError(f"--seeds = {text!r}: more than {MAX_SEEDS} seeds")
+        seeds += range(lo, hi + 1)
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"--seeds = {text!r}: a seed is named twice")
+    return tuple(seeds)
+
+
+def seed_folder(seed: int) -> str:
+    """The run folder of one seed inside a several-seed run (``seed007``)."""
+    return f"seed{seed:03d}"
+
+
+def run_modality_seeds(
+    out: Path,
+    cfg: ModalityConfig,
+    seeds: Sequence[int],
+    master_cfg: MasterConfig,
+    slave_cfg: SlaveConfig,
+    *,
+    progress: Progress | None = None,
+    sink_for: Callable[[int], AbstractContextManager[Sink | None]] | None = None,
+    jobs: int = 1,
+) -> dict[str, Any]:
+    """The experiment once per seed, then the statistics over seeds in ``out/report.json``.
+
+    Seed S runs as :func:`run_modality_experiment` with ``cfg.seed`` and ``cfg.learn.seed``
+    set to S, into ``out/seedSSS/`` (its ``report.json`` is the one ``--seed S`` writes);
+    ``out`` gets the summary (:func:`build_seeds_report`), ``report.md`` and
+    ``figures/effect_over_seeds.png``.
+
+    Args:
+        out: the run folder.
+        cfg: participants, trials, durations, learning settings (their seeds are replaced).
+        seeds: the seeds, at least one.
+        master_cfg: the master/therapist config.
+        slave_cfg: the slave config.
+        progress: as for :func:`run_modality_experiment`.
+        sink_for: a context manager giving the recording sink of a seed (None: no recording).
+        jobs: worker processes within each seed's run.
+
+    Returns:
+        The summary report (also written to ``report.json``).
+
+    Raises:
+        ConfigError: no seed, or a seed twice.
+    """
+    import dataclasses
+
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds = {list(seeds)}: must name at least one seed, each once")
+    out.mkdir(parents=True, exist_ok=True)
+    reports = []
+    for seed in seeds:
+        seed_cfg = dataclasses.replace(
+            cfg, seed=seed, learn=dataclasses.replace(cfg.learn, seed=seed)
+        )
+        with sink_for(seed) if sink_for is not None else nullcontext() as sink:
+            reports.append(
+                run_modality_experiment(
+                    out / seed_folder(seed), seed_cfg, master_cfg, slave_cfg,
+                    progress=progress, sink=sink, jobs=jobs,
+                )
+            )
+    summary = build_seeds_report(reports)
+    (out / "figures").mkdir(exist_ok=True)
+    eff = summary["effect"]
+    figures.seed_effect_figure(
+        out / "figures" / "effect_over_seeds.png", list(seeds), eff["ratios"],
+        eff["ratio_ci95"], PAPER_RATIO, eff["p_values"],
+    )
+    return write_report(out, summary, seeds_markdown(summary))
+
+
 @dataclass(frozen=True, slots=True)
 class _CellUnit:
     """One participant × modality: what its worker needs to learn and imitate (picklable)."""
@@ -215,6 +319,7 @@ def _learn_and_imitate_cell(unit: _CellUnit) -> CellResult:
     dataset = Dataset.open(unit.dataset_root, recover=False)
     mine = list(unit.infos)
     demos = demonstrations_of(dataset, mine, cfg.learn)
+    ripple = float(np.mean([_ripple(dataset, info) for info in mine]))
     skill = learn_skill(
         demos,
         cfg.learn,
@@ -237,7 +342,14 @@ def _learn_and_imitate_cell(unit: _CellUnit) -> CellResult:
             **result.summary(),
         },
     )
-    return CellResult(participant, modality, demos, skill, result, model_path)
+    return CellResult(participant, modality, demos, skill, result, model_path, ripple)
+
+
+def _ripple(dataset: Dataset, info: EpisodeInfo) -> float:
+    """The ripple of one recorded demonstration's slave velocity [m/s]."""
+    ep = dataset.load(info.episode_id)
+    dt = float(np.median(np.diff(ep.column("time_s"))))
+    return velocity_ripple_m_s(ep.column("sd_m_s"), dt)
 
 
 def _log_demonstrations(sink: Sink, dataset: Dataset, infos: list[EpisodeInfo]) -> None:
@@ -316,7 +428,9 @@ def build_report(cfg: ModalityConfig, cells: list[CellResult]) -> dict[str, Any]
         }
         for c in cells
     ]
-    means = {m: [r["var_mean"] for r in table if r["modality"] == m] for m in MODALITIES}
+    means: dict[str, list[float]] = {
+        m: [float(r["var_mean"]) for r in table if r["modality"] == m] for m in MODALITIES
+    }
     t_test: dict[str, Any] = {
         "variant": "Student's two-sample t-test, equal variances (scipy.stats.ttest_ind)",
         "samples": "per-participant mean GMR variance, RMKT against TMKT",
@@ -351,6 +465,7 @@ def build_report(cfg: ModalityConfig, cells: list[CellResult]) -> dict[str, Any]
         }
         for c in cells
     ]
+    spread = [cell_spread(c) for c in cells]
     return {
         "experiment": "modality",
         "seed": cfg.seed,
@@ -359,9 +474,79 @@ def build_report(cfg: ModalityConfig, cells: list[CellResult]) -> dict[str, Any]
         "table_unit": "(mm/s)^2",
         "table": table,
         "t_test": t_test,
+        "effect": seed_effect(means["rmkt"], means["tmkt"], t_test["p_value"]),
+        "demonstrations": spread,
+        "modalities": {m: modality_summary(spread, m) for m in MODALITIES},
         "imitation": imitation,
         "all_reached": all(r["reached"] for r in imitation),
     }
+
+
+def seed_effect(
+    rmkt: Sequence[float], tmkt: Sequence[float], p_value: float | None
+) -> dict[str, Any]:
+    """One seed's effect: the ratio of the mean variances, Hedges' g and the t-test's p.
+
+    Args:
+        rmkt: per participant, the mean GMR variance in RMKT [(mm/s)²].
+        tmkt: the same in TMKT, participants in the same order.
+        p_value: the t-test's p on the same samples (None with one participant).
+    """
+    many = len(rmkt) >= 2 and len(tmkt) >= 2
+    return {
+        "ratio": float(np.mean(tmkt)) / float(np.mean(rmkt)),  # TMKT / RMKT of the means
+        "hedges_g": modality_stats.hedges_g(rmkt, tmkt) if many else None,
+        "p_value": p_value,
+        "paper_ratio": PAPER_RATIO,
+    }
+
+
+def cell_spread(cell: CellResult) -> dict[str, Any]:
+    """One participant × modality: ripple, between/within-trial variance, imitation RMSE.
+
+    The variances are of the training demonstrations' velocity (rest cut, 100 Hz) on
+    :data:`~telerehab.experiments.modality_stats.DEFAULT_BINS` position bins over the range
+    every demonstration covers; the RMSE compares the imitation's measured velocity, from its
+    start to its first arrival within 1 mm of the goal, with the demonstrations' mean on the
+    same bins.
+    """
+    xs = [d.position_m for d in cell.demos]
+    vs = [d.velocity_m_s for d in cell.demos]
+    edges = modality_stats.bin_edges(xs)
+    between, within = modality_stats.between_within_variance(xs, vs, edges)
+    table = cell.imitation.table
+    x, v = table.column("s_m"), table.column("sd_m_s")
+    near = np.flatnonzero(np.abs(x - cell.imitation.goal_m) <= ARRIVAL_M)
+    end = int(near[0]) + 1 if near.size else x.size
+    rmse = modality_stats.imitation_velocity_rmse(xs, vs, x[:end], v[:end], edges)
+    return {
+        "participant": cell.participant,
+        "modality": cell.modality,
+        "ripple_mm_s": 1e3 * cell.ripple_m_s,
+        "between_trial_var": between * _MM2,
+        "within_trial_var": within * _MM2,
+        "imitation_velocity_rmse_mm_s": 1e3 * rmse,
+    }
+
+
+SPREAD_KEYS: Final = (
+    "ripple_mm_s",
+    "between_trial_var",
+    "within_trial_var",
+    "imitation_velocity_rmse_mm_s",
+)
+
+
+def modality_summary(rows: Sequence[dict[str, Any]], modality: str) -> dict[str, float | None]:
+    """The mean over participants of each of :data:`SPREAD_KEYS` (None: no finite value)."""
+    out: dict[str, float | None] = {}
+    for key in SPREAD_KEYS:
+        vals = [
+            r[key] for r in rows
+            if r["modality"] == modality and r[key] is not None and math.isfinite(r[key])
+        ]
+        out[key] = float(np.mean(vals)) if vals else None
+    return out
 
 
 def _write_figures(
@@ -417,7 +602,7 @@ def _write_figures(
 
 
 def _fmt(value: float | None, digits: int = 1) -> str:
-    return "–" if value is None else f"{value:.{digits}f}"
+    return "–" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
 def _direction_sentence(mean_r: float, mean_t: float, p_value: float | None) -> str:
@@ -473,6 +658,25 @@ def report_markdown(report: dict[str, Any]) -> str:
         "its own Fig. 7c means, the equal-variance two-sample test gives p = 0.0348 exactly (the "
         "paired test gives 0.113 and Welch's 0.060), so this is the one it used.",
         "",
+        f"Effect: TMKT / RMKT ratio of the mean variances {report['effect']['ratio']:.2f} "
+        f"(paper 498.9 / 213.6 = {PAPER_RATIO:.2f}), Hedges' g "
+        f"{_fmt(report['effect']['hedges_g'], 2)}. One seed says little: "
+        "`--seeds 0-9` gives the spread over seeds.",
+        "",
+        "## Spread of the demonstrations, quality of the imitation",
+        "",
+        f"Ripple: {RIPPLE_METHOD}. Variances: {SPREAD_METHOD}. RMSE: {RMSE_METHOD}.",
+        "",
+        "| participant | modality | ripple [mm/s] | between-trial var | within-trial var "
+        "| imitation velocity RMSE [mm/s] |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {r['participant']} | {r['modality'].upper()} | {_fmt(r['ripple_mm_s'], 2)} | "
+            f"{_fmt(r['between_trial_var'])} | {_fmt(r['within_trial_var'])} | "
+            f"{_fmt(r['imitation_velocity_rmse_mm_s'], 2)} |"
+            for r in report["demonstrations"]
+        ),
+        "",
         "## Imitation: the slave alone, patient spring on",
         "",
         "Reached = within 5 mm of the demonstrated mean final position, never past it by more "
@@ -512,6 +716,172 @@ def report_markdown(report: dict[str, Any]) -> str:
         "",
         "Figures: `figures/fig7_rmkt.png`, `figures/fig7_tmkt.png` (velocity–position), "
         "`figures/fig8_boxplot.png`, `figures/time_gmr_*.png` (time-based GMR).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+RATIO_CI_METHOD: Final = (
+    "Student t-interval of the mean over seeds of the per-seed ratio: "
+    "mean ± t(0.975, n-1) · s / sqrt(n), s with ddof = 1"
+)
+BOOTSTRAP_METHOD: Final = (
+    f"percentile bootstrap of the mean over seeds, {modality_stats.BOOTSTRAP_RESAMPLES} "
+    f"resamples, numpy default_rng({modality_stats.BOOTSTRAP_SEED})"
+)
+SPREAD_METHOD: Final = (
+    f"training demonstrations (rest cut, 100 Hz) on {modality_stats.DEFAULT_BINS} equal "
+    "position bins over the range every demonstration of the participant and modality "
+    "covers, bins with >= 2 samples of every trial: between_trial_var = mean over bins of the "
+    "variance (ddof 1) over trials of the trial's bin-mean velocity; within_trial_var = mean "
+    "over bins and trials of the velocity's variance (ddof 0) inside the bin; (mm/s)^2"
+)
+RMSE_METHOD: Final = (
+    "sqrt(mean over bins of (imitation's bin-mean velocity - mean over demonstrations of their "
+    "bin-mean velocity)^2), the same bins, the imitation's measured velocity from its start to "
+    "its first arrival within 1 mm of the goal; mm/s"
+)
+RIPPLE_METHOD: Final = (
+    "std of the slave velocity (1 kHz) about its centred 50 ms moving average over the moving "
+    "part (smoothed speed >= 5 mm/s), mean over the demonstrations; mm/s"
+)
+
+
+def _mean_or_none(values: Sequence[float | None]) -> float | None:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(finite)) if finite else None
+
+
+def build_seeds_report(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """``report.json`` of a several-seed run from the seeds' own reports (as written).
+
+    ``effect``: the per-seed ratio of the mean variances (TMKT / RMKT), their mean and 95 %
+    interval (t and bootstrap), Hedges' g and the t-test's p per seed, the share of seeds with
+    p < 0.05, the paper's ratio beside them. ``modalities``: per modality the mean over seeds
+    of the mean over participants of the mean GMR variance and of each of
+    :data:`SPREAD_KEYS`, with the per-seed values.
+
+    Raises:
+        ConfigError: no report.
+    """
+    if not reports:
+        raise ConfigError("no seed reports to summarise")
+    seeds = [int(r["seed"]) for r in reports]
+    ratios = [float(r["effect"]["ratio"]) for r in reports]
+    p_values = [r["effect"]["p_value"] for r in reports]
+    many = len(ratios) >= 2
+    effect = {
+        "ratios": ratios,
+        "ratio_mean": float(np.mean(ratios)),  # mean over seeds of mean_T / mean_R
+        "ratio_ci95": list(modality_stats.t_interval(ratios)) if many else None,
+        "ratio_ci95_method": RATIO_CI_METHOD,
+        "ratio_ci95_bootstrap": list(modality_stats.bootstrap_interval(ratios))
+        if many else None,
+        "ratio_ci95_bootstrap_method": BOOTSTRAP_METHOD,
+        "hedges_g": [r["effect"]["hedges_g"] for r in reports],
+        "hedges_g_mean": _mean_or_none([r["effect"]["hedges_g"] for r in reports]),
+        "hedges_g_method": "per seed, TMKT against RMKT on the per-participant mean GMR "
+        "variances: (mean_T - mean_R) / pooled SD (ddof 1), times the exact small-sample "
+        "correction Γ(df/2) / (sqrt(df/2) Γ((df-1)/2))",
+        "p_values": p_values,
+        "p_value_test": reports[0]["t_test"]["variant"],
+        "share_p_below_0_05": modality_stats.share_below(p_values),
+        "paper_ratio": PAPER_RATIO,
+        "paper_ratio_of": f"{PAPER_MEANS['tmkt']} / {PAPER_MEANS['rmkt']}",
+        "paper_p_value": PAPER_P_VALUE,
+    }
+    modalities: dict[str, Any] = {}
+    for m in MODALITIES:
+        per_seed: dict[str, list[float | None]] = {
+            "var_mean": [
+                float(np.mean([row["var_mean"] for row in r["table"] if row["modality"] == m]))
+                for r in reports
+            ],
+            **{key: [r["modalities"][m][key] for r in reports] for key in SPREAD_KEYS},
+        }
+        modalities[m] = {
+            **{key: _mean_or_none(vals) for key, vals in per_seed.items()},
+            "paper_var_mean": PAPER_MEANS[m],
+            "per_seed": per_seed,
+        }
+    return {
+        "experiment": "modality",
+        "seeds": seeds,
+        "participants": reports[0]["participants"],
+        "trials": reports[0]["trials"],
+        "runs": [f"{seed_folder(s)}/report.json" for s in seeds],
+        "table_unit": "(mm/s)^2",
+        "effect": effect,
+        "modalities": modalities,
+        "methods": {
+            "between_within_var": SPREAD_METHOD,
+            "imitation_velocity_rmse_mm_s": RMSE_METHOD,
+            "ripple_mm_s": RIPPLE_METHOD,
+        },
+        "all_reached": all(r["all_reached"] for r in reports),
+    }
+
+
+def _interval(ci: Sequence[float] | None) -> str:
+    return "–" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
+def seeds_markdown(report: dict[str, Any]) -> str:
+    """``report.md`` of a several-seed run: the effect per seed and over seeds, the spread."""
+    eff = report["effect"]
+    seeds = report["seeds"]
+    share = eff["share_p_below_0_05"]
+    lines = [
+        f"# RMKT vs TMKT over {len(seeds)} seeds (seed 003, sections VI–VII)",
+        "",
+        f"Seeds {', '.join(map(str, seeds))}; per seed {report['participants']} simulated "
+        f"participants × {report['trials']} demonstrations per modality, as in "
+        "`seedSSS/report.md`.",
+        "",
+        "## The effect per seed",
+        "",
+        "| seed | RMKT mean var | TMKT mean var | ratio T/R | Hedges' g | p |",
+        "|---|---|---|---|---|---|",
+    ]
+    per = {m: report["modalities"][m]["per_seed"]["var_mean"] for m in MODALITIES}
+    for i, seed in enumerate(seeds):
+        lines.append(
+            f"| {seed} | {per['rmkt'][i]:.1f} | {per['tmkt'][i]:.1f} | {eff['ratios'][i]:.2f} "
+            f"| {_fmt(eff['hedges_g'][i], 2)} | {_fmt(eff['p_values'][i], 4)} |"
+        )
+    lines += [
+        "",
+        "## Over seeds",
+        "",
+        f"- Ratio of the mean variances TMKT / RMKT: mean {eff['ratio_mean']:.2f}, 95 % "
+        f"interval {_interval(eff['ratio_ci95'])} ({eff['ratio_ci95_method']}); bootstrap "
+        f"{_interval(eff['ratio_ci95_bootstrap'])} ({eff['ratio_ci95_bootstrap_method']}). "
+        f"Paper: {eff['paper_ratio_of']} = {eff['paper_ratio']:.2f}.",
+        f"- Hedges' g (TMKT against RMKT, per seed): mean {_fmt(eff['hedges_g_mean'], 2)}.",
+        f"- p < 0.05 in {_fmt(None if share is None else 100 * share, 0)} % of the seeds "
+        f"({eff['p_value_test']}; paper p = {eff['paper_p_value']}).",
+        "",
+        "## Spread of the demonstrations and quality of the imitation (mean over seeds)",
+        "",
+        "| modality | mean GMR var | ripple [mm/s] | between-trial var | within-trial var "
+        "| imitation velocity RMSE [mm/s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m in MODALITIES:
+        r = report["modalities"][m]
+        lines.append(
+            f"| {m.upper()} | {_fmt(r['var_mean'])} (paper {r['paper_var_mean']}) | "
+            f"{_fmt(r['ripple_mm_s'], 2)} | {_fmt(r['between_trial_var'])} | "
+            f"{_fmt(r['within_trial_var'])} | {_fmt(r['imitation_velocity_rmse_mm_s'], 2)} |"
+        )
+    meth = report["methods"]
+    lines += [
+        "",
+        f"- Between- and within-trial variance: {meth['between_within_var']}.",
+        f"- Imitation velocity RMSE: {meth['imitation_velocity_rmse_mm_s']}.",
+        f"- Ripple: {meth['ripple_mm_s']}.",
+        "",
+        "Figure: `figures/effect_over_seeds.png` (ratio and p per seed).",
         "",
     ]
     return "\n".join(lines)

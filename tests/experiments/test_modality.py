@@ -61,6 +61,21 @@ def test_the_report_has_the_table_the_t_test_and_the_figures(
         assert 0.0 < row["var_min"] <= row["var_mean"] <= row["var_max"]
     tt = report["t_test"]
     assert np.isfinite(tt["statistic"]) and 0.0 < tt["p_value"] <= 1.0
+    means = {m: np.mean([r["var_mean"] for r in report["table"] if r["modality"] == m])
+             for m in ("rmkt", "tmkt")}
+    eff = report["effect"]
+    assert eff["ratio"] == pytest.approx(means["tmkt"] / means["rmkt"], rel=1e-12)
+    assert eff["p_value"] == tt["p_value"] and np.isfinite(eff["hedges_g"])
+    assert np.sign(eff["hedges_g"]) == np.sign(means["tmkt"] - means["rmkt"])
+    assert len(report["demonstrations"]) == 2 * PARTICIPANTS
+    for m in ("rmkt", "tmkt"):
+        summary = report["modalities"][m]
+        for key in ("ripple_mm_s", "between_trial_var", "within_trial_var",
+                    "imitation_velocity_rmse_mm_s"):
+            assert summary[key] > 0.0, (m, key)
+        # the imitation is a skill of the demonstrations: its velocity error on the position
+        # grid is a fraction of the demonstrated speed (peak ~100 mm/s)
+        assert summary["imitation_velocity_rmse_mm_s"] < 20.0
     for name in ("fig7_rmkt.png", "fig7_tmkt.png", "fig8_boxplot.png", "time_gmr_rmkt.png"):
         assert (run / "figures" / name).stat().st_size > 10_000, name
     md = (run / "report.md").read_text()
@@ -106,3 +121,59 @@ def test_the_recording_holds_the_learned_models_and_every_trial(run: Path) -> No
                 assert f"{base}/{leaf}" in paths, f"{base}/{leaf}"
             for k in range(1, TRIALS + 1):  # each trial on its own entity path
                 assert f"/demonstrations/p{p}/{m}/trial{k}/force_n" in paths
+
+
+@pytest.fixture(scope="module")
+def seeds_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("modality_seeds")
+    code = main(["experiment", "modality", "--seeds", "1-2", "--participants", "2",
+                 "--trials", "2", "--out", str(out / "many"), "--quiet"])
+    assert code == 0
+    code = main(["experiment", "modality", "--seed", "2", "--participants", "2",
+                 "--trials", "2", "--out", str(out / "one"), "--rerun", "off", "--quiet"])
+    assert code == 0
+    return out
+
+
+def test_several_seeds_give_the_statistics_over_seeds(seeds_run: Path) -> None:
+    report = json.loads((seeds_run / "many" / "report.json").read_text())
+    per_seed = [json.loads((seeds_run / "many" / f"seed00{s}" / "report.json").read_text())
+                for s in (1, 2)]
+    eff = report["effect"]
+    assert report["seeds"] == [1, 2]
+    assert eff["ratios"] == [r["effect"]["ratio"] for r in per_seed]
+    assert eff["ratio_mean"] == pytest.approx(np.mean(eff["ratios"]))
+    lo, hi = eff["ratio_ci95"]
+    assert lo < eff["ratio_mean"] < hi and "t-interval" in eff["ratio_ci95_method"]
+    assert eff["p_values"] == [r["t_test"]["p_value"] for r in per_seed]
+    assert eff["hedges_g"] == [r["effect"]["hedges_g"] for r in per_seed]
+    assert eff["share_p_below_0_05"] == sum(p < 0.05 for p in eff["p_values"]) / 2
+    assert eff["paper_ratio"] == pytest.approx(498.9 / 213.6)
+    for m in ("rmkt", "tmkt"):
+        for key in ("ripple_mm_s", "between_trial_var", "within_trial_var",
+                    "imitation_velocity_rmse_mm_s"):
+            values = [r["modalities"][m][key] for r in per_seed]
+            assert report["modalities"][m][key] == pytest.approx(np.mean(values)), (m, key)
+    assert (seeds_run / "many" / "figures" / "effect_over_seeds.png").stat().st_size > 10_000
+    assert "Hedges" in (seeds_run / "many" / "report.md").read_text()
+    # the multi-seed default records nothing (one seed records by default)
+    assert not (seeds_run / "many" / "seed001" / "recording.rrd").exists()
+
+
+def test_a_seed_of_several_is_the_same_run_as_that_seed_alone(seeds_run: Path) -> None:
+    alone = (seeds_run / "one" / "report.json").read_bytes()
+    assert (seeds_run / "many" / "seed002" / "report.json").read_bytes() == alone
+
+
+def test_seed_and_seeds_together_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "modality", "--seed", "1", "--seeds", "1-2", "--out",
+              str(tmp_path)])
+    assert exc.value.code == 2
+
+
+def test_bad_seeds_are_refused_with_one_line(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["experiment", "modality", "--seeds", "3-1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--seeds" in err
