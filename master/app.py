@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import threading
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,10 +10,9 @@ from pathlib import Path
 from telerehab.config.master import MasterConfig, load_master_config
 from telerehab.process import (
     ProcessReport,
-    guarded_main,
+    program_main,
     run_side,
     save_side,
-    stop_on_signals,
     tick_budget,
 )
 from telerehab.side_options import add_link_options, add_rerun_options, apply_overrides
@@ -93,22 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the master program; a project error exits 2 with one line."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR,
-                        format="%(levelname)s %(name)s: %(message)s")
 
-    def body() -> int:
+    def run(stop: threading.Event) -> ProcessReport:
         from telerehab.viz import parse_sink_spec
 
         cfg = load_master_config(args.config) if args.config else MasterConfig()
-        with stop_on_signals() as stop:
-            report = run_master(
-                apply_overrides(cfg, args), duration_s=args.duration_s,
-                out_dir=Path(args.out) if args.out else None, stop=stop,
-                participant=args.participant, trial=args.trial,
-                rerun=parse_sink_spec(args.rerun), rerun_bind=args.rerun_bind,
-            )
-        for line in report.lines():
-            print(line, flush=True)
-        return 0
+        return run_master(
+            apply_overrides(cfg, args), duration_s=args.duration_s,
+            out_dir=Path(args.out) if args.out else None, stop=stop,
+            participant=args.participant, trial=args.trial,
+            rerun=parse_sink_spec(args.rerun), rerun_bind=args.rerun_bind,
+        )
 
-    return guarded_main(body)
+    return program_main(args.verbose, run)

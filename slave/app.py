@@ -12,10 +12,9 @@ from telerehab.config.slave import SlaveConfig, load_slave_config
 from telerehab.data import Dataset
 from telerehab.process import (
     ProcessReport,
-    guarded_main,
+    program_main,
     run_side,
     save_side,
-    stop_on_signals,
     tick_budget,
 )
 from telerehab.robot.bounds import check_tde_bound
@@ -119,24 +118,18 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the slave program; a project error exits 2 with one line."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR,
-                        format="%(levelname)s %(name)s: %(message)s")
 
-    def body() -> int:
+    def run(stop: threading.Event) -> ProcessReport:
         from telerehab.viz import parse_sink_spec
 
         cfg = load_slave_config(args.config) if args.config else SlaveConfig()
         check_tde_bound(cfg, args.config or "built-in slave config")  # names the file
-        with stop_on_signals() as stop:
-            report = run_slave(
-                apply_overrides(cfg, args), duration_s=args.duration_s,
-                out_dir=Path(args.out) if args.out else None, stop=stop,
-                participant=args.participant, rerun=parse_sink_spec(args.rerun),
-                rerun_bind=args.rerun_bind,
-                record_dir=Path(args.record) if args.record else None,
-            )
-        for line in report.lines():
-            print(line, flush=True)
-        return 0
+        return run_slave(
+            apply_overrides(cfg, args), duration_s=args.duration_s,
+            out_dir=Path(args.out) if args.out else None, stop=stop,
+            participant=args.participant, rerun=parse_sink_spec(args.rerun),
+            rerun_bind=args.rerun_bind,
+            record_dir=Path(args.record) if args.record else None,
+        )
 
-    return guarded_main(body)
+    return program_main(args.verbose, run)

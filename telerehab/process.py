@@ -255,6 +255,29 @@ def save_side(
     (out_dir / f"{role}_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True))
 
 
+def program_main(verbose: bool, run: Callable[[threading.Event], ProcessReport]) -> int:
+    """The body of a side program: logging, a stop event set by SIGINT/SIGTERM, the report.
+
+    Args:
+        verbose: log at INFO level (else ERROR).
+        run: runs the side until the event is set or its duration ends.
+
+    Returns:
+        The exit code: 0, 2 on a project error (one line), 130 on Ctrl-C.
+    """
+    logging.basicConfig(level=logging.INFO if verbose else logging.ERROR,
+                        format="%(levelname)s %(name)s: %(message)s")
+
+    def body() -> int:
+        with stop_on_signals() as stop:
+            report = run(stop)
+        for line in report.lines():
+            print(line, flush=True)
+        return 0
+
+    return guarded_main(body)
+
+
 def guarded_main(run: Callable[[], int]) -> int:
     """Run a program's body; a project error exits 2 with one clear line, Ctrl-C exits 130."""
     try:
