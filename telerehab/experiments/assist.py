@@ -1,5 +1,9 @@
 """Seed 002: learn the therapist's assistive force; the robot then assists the patient alone.
 
+Over 600 lines (772): the run, scoring, winners and report of both therapist populations share
+the ablation table and metric constants; splitting them into plan, run and report modules (as
+the delay sweep has) is left for the next change to this experiment.
+
 Two simulated therapist populations demonstrate (``affine_spring``: an arm spring aimed past
 the goal, the shape of the affine fit; ``velocity_reaction``: a delayed, saturating reaction to
 the speed shortfall, shaped like no method). For each, six methods are learned from the same
