@@ -1,6 +1,6 @@
 """Seed 002: learn the therapist's assistive force; the robot then assists the patient alone.
 
-Over 600 lines (772): the run, scoring, winners and report of both therapist populations share
+Over 600 lines: the run, scoring, winners and report of both therapist populations share
 the ablation table and metric constants; splitting them into plan, run and report modules (as
 the delay sweep has) is left for the next change to this experiment.
 

@@ -1,6 +1,6 @@
 """The RMKT-vs-TMKT experiment of seed 003: demonstrations, skills, imitation, report.
 
-Over 600 lines (887): the single-seed run, the multi-seed run and their reports share this
+Over 600 lines: the single-seed run, the multi-seed run and their reports share this
 module's config, cell type and paper constants in both directions; the split into plan, run
 and report modules (as the delay sweep has) is left for the next change to this experiment.
 """
